@@ -894,3 +894,22 @@ def test_backproject_gradcheck(rng, name):
         return origins, directions
 
     assert torch.autograd.gradcheck(backproject, (pixels, params, twist), eps=1e-6, atol=1e-6)
+
+
+def test_as_camera_list_accepts_sequences_and_batches_and_names_problems():
+    from camgeo.camera import as_camera_list
+
+    camera = create_camera(fx=500.0, image_size=(640, 480))
+    assert len(as_camera_list("cameras", [camera, camera], num_images=2)) == 2
+    batched = Camera(camera.model, Pose.from_rvec_tvec(np.zeros((3, 3)), np.eye(3)))
+    listed = as_camera_list("cameras", batched)
+    assert [c.shape for c in listed] == [(), (), ()]
+    np.testing.assert_allclose(listed[2].cam_from_world.translation, [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match=r"num_images=3\); got 2"):
+        as_camera_list("cameras", [camera, camera], num_images=3)
+    with pytest.raises(TypeError, match=r"cameras\[1\] must be a Camera; got int"):
+        as_camera_list("cameras", [camera, 3])
+    with pytest.raises(ValueError, match=r"cameras\[0\] must be an unbatched camera"):
+        as_camera_list("cameras", [batched])
+    with pytest.raises(TypeError, match="must be a sequence of Camera; got str"):
+        as_camera_list("cameras", "abc")

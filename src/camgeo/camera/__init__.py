@@ -3,7 +3,13 @@ Lives here: projecting, backprojecting and undistorting pixels; OpenCV and COLMA
 Not here: images (undistorting, warping, sampling) go in ``camgeo.imaging``, files in ``camgeo.io``.
 """
 
-from camgeo.camera.camera import Camera, OpenCVCamera, create_camera, undistort_pixels
+from camgeo.camera.camera import (
+    Camera,
+    OpenCVCamera,
+    as_camera_list,
+    create_camera,
+    undistort_pixels,
+)
 from camgeo.camera.colmap import COLMAP_MODELS, colmap_from_model, model_from_colmap
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
@@ -17,6 +23,7 @@ __all__ = [
     "KannalaBrandtModel",
     "MODELS",
     "OpenCVCamera",
+    "as_camera_list",
     "PinholeModel",
     "colmap_from_model",
     "create_camera",

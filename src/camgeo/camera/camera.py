@@ -1118,3 +1118,41 @@ def _check_model_values(model: CameraModel, size: tuple[int, int] | None) -> Non
                 f"got {first[0]:g}{first[1]} (a camera whose principal point lies outside its "
                 "image, e.g. a crop, can be built directly with Camera(model, ...))"
             )
+
+
+def as_camera_list(name: str, cameras: Any, num_images: int | None = None) -> list[Camera]:
+    """The cameras of a multi-view call as a list of unbatched :class:`Camera`, one per image.
+
+    ``cameras`` is a sequence of unbatched cameras or one camera batched over
+    images (shape ``(num_images,)``). With ``num_images`` (the observations'
+    image count), the number of cameras must match it.
+
+    Examples
+    --------
+    >>> camera = create_camera(fx=500.0, image_size=(640, 480))
+    >>> len(as_camera_list("cameras", [camera] * 3, num_images=3))
+    3
+    """
+    if isinstance(cameras, Camera):
+        if len(cameras.shape) != 1:
+            raise ValueError(
+                f"{name} must be a sequence of cameras or a camera batched over images, "
+                f"shape (num_images,); got a camera of shape {cameras.shape}"
+            )
+        result = [cameras[i] for i in range(cameras.shape[0])]
+    elif isinstance(cameras, str | bytes) or not hasattr(cameras, "__len__"):
+        raise TypeError(f"{name} must be a sequence of Camera; got {type(cameras).__name__}")
+    else:
+        result = list(cameras)
+        for i, camera in enumerate(result):
+            if not isinstance(camera, Camera):
+                raise TypeError(f"{name}[{i}] must be a Camera; got {type(camera).__name__}")
+            if camera.shape != ():
+                raise ValueError(
+                    f"{name}[{i}] must be an unbatched camera; got one of shape {camera.shape}"
+                )
+    if num_images is not None and len(result) != num_images:
+        raise ValueError(
+            f"{name} must have one camera per image (num_images={num_images}); got {len(result)}"
+        )
+    return result

@@ -28,10 +28,10 @@ from _example import example_arguments
 from camgeo.epipolar import (
     epipolar_lines,
     find_essential_matrix,
-    find_image_correspondences,
     fundamental_from_essential,
     recover_relative_pose,
 )
+from camgeo.reconstruction import find_image_correspondences
 from camgeo.testing.render_scenes import make_rendered_scene
 from camgeo.viz import caption, save_image, side_by_side
 

@@ -3,7 +3,6 @@ Minimal solvers live in ``solvers/``, the robust ``find_*`` functions in ``estim
 ``robust/``); closed-form maths beside them (``decompose.py``, distances in ``metrics.py``).
 """
 
-from camgeo.epipolar.correspondences import CorrespondenceResult, find_image_correspondences
 from camgeo.epipolar.decompose import (
     HomographyDecomposition,
     decompose_homography,
@@ -30,7 +29,6 @@ from camgeo.epipolar.refine import refine_relative_pose
 from camgeo.epipolar.solvers import fundamental_7pt, fundamental_8pt, relpose_5pt
 
 __all__ = [
-    "CorrespondenceResult",
     "EssentialResult",
     "FundamentalResult",
     "HomographyDecomposition",
@@ -42,7 +40,6 @@ __all__ = [
     "find_essential_matrix",
     "find_fundamental_matrix",
     "find_homography",
-    "find_image_correspondences",
     "fundamental_7pt",
     "fundamental_8pt",
     "fundamental_from_essential",

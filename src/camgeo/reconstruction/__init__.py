@@ -1,4 +1,8 @@
 """Reconstruction from many views: bundle adjustment, the incremental driver, correspondences.
-Lives here: ``bundle_adjust``, ``reconstruct``, the ``Reconstruction`` model (cameras, points, observations).
-Not here: triangulation (``camgeo.triangulation``), the optimizer (``camgeo.optim``), files (``camgeo.io``).
+Lives here: ``bundle_adjust``, ``reconstruct``, ``Reconstruction`` (cameras, points, observations).
+Not here: triangulation, the optimizer (``camgeo.optim``), files (``camgeo.io``).
 """
+
+from camgeo.reconstruction.correspondences import CorrespondenceResult, find_image_correspondences
+
+__all__ = ["CorrespondenceResult", "find_image_correspondences"]

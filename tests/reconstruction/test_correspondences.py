@@ -11,7 +11,7 @@ from camgeo.epipolar import (
     fundamental_from_essential,
     sampson_distance,
 )
-from camgeo.epipolar.correspondences import find_image_correspondences
+from camgeo.reconstruction.correspondences import find_image_correspondences
 from camgeo.testing import data_path
 from camgeo.testing.render_scenes import make_rendered_scene
 from camgeo.triangulation import triangulate_two_view

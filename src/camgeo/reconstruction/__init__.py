@@ -4,5 +4,6 @@ Not here: triangulation, the optimizer (``camgeo.optim``), files (``camgeo.io``)
 """
 
 from camgeo.reconstruction.correspondences import CorrespondenceResult, find_image_correspondences
+from camgeo.reconstruction.model import Reconstruction
 
-__all__ = ["CorrespondenceResult", "find_image_correspondences"]
+__all__ = ["CorrespondenceResult", "Reconstruction", "find_image_correspondences"]

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from camgeo.calibration import FIX_GROUPS, Chessboard, calibrate_camera
-from camgeo.calibration.calibrate import _project_unbounded
+from camgeo.calibration.calibrate import _Corners, _project_unbounded, _rational_pole
 from camgeo.calibration.synthetic import default_pinhole, make_calibration_views
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel
 from camgeo.lie import Pose, so3
+from camgeo.optim import check_jacobians
 from camgeo.testing import assert_pose_close
 from camgeo.testing.cameras import image_grid, random_fisheye_model, random_pinhole_model
 
@@ -275,6 +276,52 @@ def test_unbounded_projection_matches_the_model_where_it_is_valid(rng):
     assert not folding.project(beyond)[1][0]
     pixels, valid, _, _ = _project_unbounded(folding, np.asarray(folding.params), beyond)
     assert valid[0] and pixels[0, 0] == pytest.approx(320.0 + 500.0 * 0.9 * (1 - 0.6 * 0.81))
+
+
+@pytest.mark.parametrize(("num_distortion", "aspect"), [(8, None), (5, 1.01)])
+def test_corner_residuals_have_the_jacobians_of_their_board_centred_poses(num_distortion, aspect):
+    truth = default_pinhole()
+    model = PinholeModel.from_intrinsics(
+        *np.asarray(truth.model.params)[:4], [-0.2, 0.05, 1e-3, -5e-4, 0.01, 0.02, 0.01, 0.003]
+    )
+    camera = Camera(
+        PinholeModel(np.asarray(model.params)[: 4 + num_distortion]), image_size=truth.image_size
+    )
+    views = _views(3, num_views=4, camera=camera)
+    corners = _Corners(
+        PinholeModel, num_distortion, False, views.points_target, views.pixels, aspect
+    )
+    params = np.asarray(camera.model.params)
+    mask = np.zeros(len(params), bool)
+    problem = corners.problem(params, mask, views.cams_from_target)
+    report = check_jacobians(problem, rtol=1e-6)
+    assert report.ok, report
+    # The board-centred poses are the views' poses moved to their corners' centroids.
+    centred = problem.blocks["cams_from_target"].value
+    assert_pose_close(
+        corners.uncentred(centred), views.cams_from_target, rot_atol_rad=1e-12, trans_atol=1e-12
+    )
+    assert np.allclose(
+        corners.points_cam(centred),
+        np.concatenate(
+            [views.cams_from_target[i].apply(p) for i, p in enumerate(views.points_target)]
+        ),
+    )
+
+
+def test_rational_pole_warning_names_a_near_pole_inside_the_corners():
+    names = PinholeModel.param_names_for(8)
+    points = np.array([[0.1, 0.0, 1.0], [0.0, -0.5, 1.0]])  # normalized radii out to 0.5
+    # The denominator 1 - 12.5 r^2 vanishes at r^2 = 0.08, r = 0.283.
+    params = np.r_[500.0, 500.0, 320.0, 240.0, -12.0, 0.0, 0.0, 0.0, 0.0, -12.5, 0.0, 0.0]
+    (warning,) = _rational_pole(params, names, points)
+    assert "radius 0.283" in warning and "out to 0.5" in warning
+    # Beyond the corners, or a denominator that stays away from zero: no warning.
+    assert _rational_pole(params, names, points * [0.5, 0.5, 1.0]) == []
+    mild = params.copy()
+    mild[-3:] = [0.05, 0.01, 0.002]
+    assert _rational_pole(mild, names, points) == []
+    assert _rational_pole(params[:9], PinholeModel.param_names_for(5), points) == []
 
 
 def test_calibrate_camera_takes_torch_and_float32_inputs():

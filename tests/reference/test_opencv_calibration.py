@@ -22,6 +22,7 @@ from camgeo.calibration import calibrate_camera
 from camgeo.calibration.calibrate import _project_unbounded
 from camgeo.calibration.synthetic import default_fisheye, make_calibration_views
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel
+from camgeo.lie import Pose
 from camgeo.testing.cameras import image_grid, random_fisheye_model
 from camgeo.testing.data import data_path
 
@@ -33,8 +34,9 @@ CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 1000, 1e-15)
 FLAGS = {5: 0, 8: cv2.CALIB_RATIONAL_MODEL}
 
 
-def _opencv(points, pixels, size, num_distortion=5):
-    rms, K, dist, _, _, std, _, _ = cv2.calibrateCameraExtended(
+def _opencv_with_poses(points, pixels, size, num_distortion=5):
+    """OpenCV's RMS, parameters, their standard deviations and ``cams_from_target`` (V,)."""
+    rms, K, dist, rvecs, tvecs, std, _, _ = cv2.calibrateCameraExtended(
         [p.reshape(-1, 1, 3) for p in points],
         [p.reshape(-1, 1, 2) for p in pixels],
         size,
@@ -44,7 +46,12 @@ def _opencv(points, pixels, size, num_distortion=5):
         criteria=CRITERIA,
     )
     params = np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], dist.ravel()[:num_distortion]]
-    return rms, params, std.ravel()[: 4 + num_distortion]
+    poses = Pose.from_rvec_tvec(np.reshape(rvecs, (-1, 3)), np.reshape(tvecs, (-1, 3)))
+    return rms, params, std.ravel()[: 4 + num_distortion], poses
+
+
+def _opencv(points, pixels, size, num_distortion=5):
+    return _opencv_with_poses(points, pixels, size, num_distortion)[:3]
 
 
 def _assert_same_calibration(result, rms, params):
@@ -219,31 +226,63 @@ def test_calibrate_camera_rational_model_matches_opencv_rms_and_map_on_right_vie
     assert _map_difference(result, params, points).max() < 1e-3
 
 
+def _opencv_pixels(params, poses, points):
+    """Where OpenCV's calibration puts the corners (its own poses), (M, 2)."""
+    K = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
+    rvecs, tvecs = poses.to_rvec_tvec()
+    return np.concatenate(
+        [
+            cv2.projectPoints(p, np.asarray(r), np.asarray(t), K, params[4:])[0].reshape(-1, 2)
+            for p, r, t in zip(points, rvecs, tvecs, strict=True)
+        ]
+    )
+
+
+# OpenCV's answer on left*.jpg is no minimum: the rational factor (1 + k1 r^2 + k2 r^4 +
+# k3 r^6) / (1 + k4 r^2 + k5 r^4 + k6 r^6) carries a pole and a zero that nearly cancel at
+# a normalized radius of 0.288, inside the corners (out to 0.56), and the cost keeps
+# falling as the pair narrows onto single corners. OpenCV's RMS is where its 1000
+# iterations stop (0.40039 px after 300, 0.39981 after 1000, 0.39509 after 10000), and
+# its map folds over there. camgeo minimizes the same function: the same cost at
+# OpenCV's parameters, lower from there, and from its own start at or below OpenCV's
+# RMS within 2000 iterations (500 to 1100 here, as 1e-9 px changes in the corners
+# move the path) with the corners where OpenCV puts them.
+
+
 @pytest.mark.data("opencv-chessboard-stereo")
-def test_calibrate_camera_rational_model_on_left_views_where_the_lens_folds():
+def test_calibrate_camera_rational_model_on_left_views_goes_below_opencvs_answer():
     points, pixels = _chessboard_views("left")
-    rms, params, _ = _opencv(points, pixels, (640, 480), num_distortion=8)
-    # OpenCV's minimum (k1 = -24, k2 = 147) folds over at a normalized radius of
-    # 0.29, inside the corners (out to 0.45): 31 % of the corners lie where the lens
-    # is no longer invertible.
+    rms, params, _, poses = _opencv_with_poses(points, pixels, (640, 480), num_distortion=8)
     opencv_model = PinholeModel(params)
     assert float(opencv_model.max_normalized_radius) < 0.3
-    result = calibrate_camera(points, pixels, (640, 480), num_distortion=8, max_iterations=300)
-    # camgeo crawls along the same valley: within 1 % of OpenCV's RMS after 300
-    # iterations, with the same projection map to a pixel, and says that its lens folds.
-    assert result.rms_px <= 1.01 * rms
-    assert np.sqrt(np.mean(_map_difference(result, params, points) ** 2)) < 0.5
-    assert any("folds over inside the corners" in warning for warning in result.warnings)
+    # The same objective: camgeo's projection at OpenCV's intrinsics and poses (to
+    # 1e-8 px: beside the near-pole the map magnifies rounding by 1e4).
+    rays = np.concatenate([poses[i].apply(p) for i, p in enumerate(points)])
+    ours = _project_unbounded(opencv_model, params, rays)[0]
+    assert np.allclose(ours, _opencv_pixels(params, poses, points), rtol=0, atol=1e-8)
+    residuals = ours - np.concatenate(pixels)
+    assert abs(np.sqrt(np.mean(np.sum(residuals**2, axis=-1))) - rms) < 1e-9
+    # Started from OpenCV's intrinsics (poses from their rays), camgeo goes below it.
+    result = calibrate_camera(points, pixels, (640, 480), guess=opencv_model, max_iterations=300)
+    assert result.rms_px < rms - 1e-4
 
 
 @pytest.mark.data("opencv-chessboard-stereo")
-@pytest.mark.xfail(
-    strict=True,
-    reason="camgeo's Levenberg-Marquardt has not reached OpenCV's rational minimum on "
-    "left*.jpg (0.40257 px against 0.39981 after 300 iterations): see the calibration note",
-)
 def test_calibrate_camera_rational_model_reaches_opencv_rms_on_left_views():
     points, pixels = _chessboard_views("left")
-    rms, _, _ = _opencv(points, pixels, (640, 480), num_distortion=8)
-    result = calibrate_camera(points, pixels, (640, 480), num_distortion=8, max_iterations=300)
+    rms, params, _, poses = _opencv_with_poses(points, pixels, (640, 480), num_distortion=8)
+    tight = dict(function_tolerance=1e-15, gradient_tolerance=1e-15, parameter_tolerance=1e-15)
+    result = calibrate_camera(
+        points, pixels, (640, 480), num_distortion=8, max_iterations=2000, **tight
+    )
     assert result.rms_px <= rms + 1e-9
+    # The projection maps over the region the boards cover, where each calibration puts
+    # the corners (with its own poses: the poses and intrinsics trade off along the
+    # valley): 0.02 to 0.07 px RMS apart, a median under 0.02 px, the most (0.4 px) at
+    # the corners the pole sits on; the farther camgeo goes below OpenCV, the more.
+    ours = np.concatenate(pixels) + np.concatenate(result.residuals)
+    placed = np.linalg.norm(ours - _opencv_pixels(params, poses, points), axis=-1)
+    assert np.sqrt(np.mean(placed**2)) < 0.1 and np.median(placed) < 0.03
+    # And it says that the lens folds and the rational factor nearly has a pole there.
+    assert any("folds over inside the corners" in warning for warning in result.warnings)
+    assert any("denominator" in warning and "0.288" in warning for warning in result.warnings)

@@ -14,12 +14,26 @@ with ``rho`` the identity (least squares, the default) or a robust loss.
   rays give the poses).
 - Refinement: ``camgeo.optim.solve_least_squares``. The intrinsics are one
   Euclidean block shared by every corner, the poses one ``SE3`` family with
-  a block per view (left update ``T <- exp(delta) T``), and all corners are one
-  residual group evaluated in one vectorized call with the camera model's
-  analytic Jacobians: ``d pixel / d delta = d pixel / d p_cam [I | -hat(p_cam)]``.
+  a block per view, and all corners are one residual group evaluated in one
+  vectorized call with the camera model's analytic Jacobians.
   The normal equations have an arrow structure (the intrinsics couple with
   every view, views not with each other), which the optimizer assembles
   block by block, so an iteration costs time linear in the number of views.
+- The poses move about the board: during the refinement each view's target
+  frame has its origin at the centroid ``c_v`` of the view's corners
+  (``T'_v = T_v (I, c_v)``), updated on the right, ``T' <- T' exp(delta)``, so
+  that ``d pixel / d delta = d pixel / d p_cam [R | -R hat(q)]`` with ``q = p -
+  c_v``: a step turns the board about its own centre (OpenCV's ``rvec`` turns
+  it about the target origin). The left update ``T <- exp(delta) T`` turns it
+  about the camera centre, which shifts the board's image much as a
+  translation does (nearly parallel Jacobian columns, which a diagonal
+  damping treats as independent). On well-determined problems both take
+  the same iterations to the same minimum. On the rational model on OpenCV's
+  left*.jpg, whose cost keeps falling along a valley without a minimum
+  (``_rational_pole``), the board-centred update gets to OpenCV's RMS in 500
+  to 1100 iterations and the left update in 1650 to 1720, with this
+  optimizer's damping rule; how fast a path crawls along such a valley
+  depends on the damping rule as much as on the parameterization.
 - Fixed parameters keep their start values bit for bit; a fixed aspect
   ratio ties ``fx = a fy`` (``fx`` is then computed from ``fy``, and its
   derivative is added to ``fy``'s).
@@ -56,7 +70,7 @@ from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, DISTORTION_NAMES, PinholeModel
 from camgeo.lie.se3 import Pose
-from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
+from camgeo.optim import SE3, ParameterBlock, Problem, ResidualGroup, solve_least_squares
 from camgeo.optim.lm import LeastSquaresResult
 
 __all__ = ["CalibrationResult", "calibrate_camera", "MODELS", "FIX_GROUPS"]
@@ -87,6 +101,9 @@ _COVERAGE_CELLS, _MIN_COVERAGE = 8, 1.0 / 3.0
 # Poorly determined: a focal length with a relative standard deviation above 2 %,
 # a principal point coordinate with a standard deviation above 5 % of the image.
 _FOCAL_RSTD, _PRINCIPAL_STD = 0.02, 0.05
+# A near pole of the rational model: its denominator (1 at the centre) falls
+# below this inside the corners.
+_POLE_DEPTH = 1e-2
 
 
 @dataclass(frozen=True, repr=False)
@@ -119,7 +136,9 @@ class CalibrationResult:
     reason : str
     warnings : tuple of str
         Outlier views, nearly fronto-parallel views, poor coverage of the
-        image, poorly determined parameters.
+        image, poorly determined parameters, a lens map that folds over
+        inside the corners, a rational model whose denominator (nearly)
+        vanishes there.
     initial : InitialCalibration or None
         The closed-form start (None when a guess was given).
     optimization : LeastSquaresResult or None
@@ -365,7 +384,9 @@ class _Corners:
     def __init__(self, cls, num_distortion, skew, points, pixels, aspect: float | None):
         self.cls, self.num_distortion, self.skew = cls, num_distortion, skew
         self.view_idx = np.repeat(np.arange(len(points)), [len(p) for p in points])
-        self.points = np.concatenate(points)
+        # Each view's corners relative to their centroid (still on z = 0).
+        self.centres = np.stack([np.mean(p, axis=0) for p in points])
+        self.points = np.concatenate(points) - self.centres[self.view_idx]
         self.pixels = np.concatenate(pixels)
         self.aspect = aspect
         self.valid = None
@@ -378,16 +399,61 @@ class _Corners:
         params[0] = self.aspect * params[1]
         return params
 
-    def points_cam(self, poses: Pose) -> np.ndarray:
+    def problem(self, params, mask, cams_from_target: Pose, loss="linear", loss_scale=1.0):
+        """The least-squares problem: intrinsics (P,) with ``mask`` fixed, board-centred poses."""
+        return Problem(
+            [
+                ParameterBlock("intrinsics", params, fixed=mask),
+                ParameterBlock(
+                    "cams_from_target",
+                    self.centred(cams_from_target.with_frames(("cam", "target"))),
+                    manifold=SE3("right"),
+                ),
+            ],
+            [
+                ResidualGroup(
+                    "corners",
+                    self,
+                    ["intrinsics", "cams_from_target"],
+                    indices={"cams_from_target": self.view_idx},
+                    loss=loss,
+                    loss_scale=loss_scale,
+                )
+            ],
+        )
+
+    def centred(self, cams_from_target: Pose) -> Pose:
+        """``T_v (I, c_v)``: the poses of the board-centred target frames, (V,)."""
+        return self._shifted(cams_from_target, 1.0)
+
+    def uncentred(self, centred: Pose) -> Pose:
+        """``cam_from_target`` back from the board-centred poses, (V,)."""
+        return self._shifted(centred, -1.0)
+
+    def _shifted(self, poses: Pose, sign: float) -> Pose:
+        rotation = np.asarray(poses.rotation)
+        moved = np.asarray(poses.translation) + sign * np.einsum(
+            "vij,vj->vi", rotation, self.centres
+        )
+        return Pose(rotation, moved, frames=poses.frames, assume_valid=True)
+
+    def points_cam(self, poses: Pose, rotation: np.ndarray | None = None) -> np.ndarray:
+        """The corners in the camera frame (M, 3) from the board-centred poses (V,).
+
+        ``rotation`` is the poses' rotations gathered per corner (M, 3, 3) where
+        the caller has them.
+        """
         # The target points lie on z = 0: p_cam = x r1 + y r2 + t, gathered per corner.
-        rotation = np.asarray(poses.rotation)[self.view_idx]
+        if rotation is None:
+            rotation = np.asarray(poses.rotation)[self.view_idx]
         translation = np.asarray(poses.translation)[self.view_idx]
         x, y = self.points[:, 0:1], self.points[:, 1:2]
         return rotation[:, :, 0] * x + rotation[:, :, 1] * y + translation
 
     def __call__(self, intrinsics, poses):
         params = self.params(intrinsics)
-        p_cam = self.points_cam(poses)
+        rotation = np.asarray(poses.rotation)[self.view_idx]
+        p_cam = self.points_cam(poses, rotation)
         if self.cls is PinholeModel:
             # The model's structure (coefficient count, skew) is all the hook reads
             # from it; the values come from ``params``.
@@ -404,16 +470,18 @@ class _Corners:
             d_params = d_params.copy()
             d_params[..., 1] += self.aspect * d_params[..., 0]
             d_params[..., 0] = 0.0
-        # d p_cam / d (v, omega) = [I | -hat(p_cam)]; a row g of d_point gives
-        # g^T (-hat(p)) = (p x g)^T for the rotation part (written out: np.cross
-        # on these small broadcast shapes costs more than the projection).
-        px, py, pz = p_cam[:, None, 0], p_cam[:, None, 1], p_cam[:, None, 2]
-        gx, gy, gz = d_point[..., 0], d_point[..., 1], d_point[..., 2]
+        # d p_cam / d (v, omega) = [R | -R hat(q)] (the right update, q = (x, y, 0)
+        # the centred target point); a row g of d_point gives h = g R for the
+        # translation part and h (-hat(q)) = (q x h)^T = (y h_z, -x h_z, x h_y - y h_x)
+        # for the rotation part (written out: np.cross on these small broadcast
+        # shapes costs more than the projection).
         d_pose = np.empty(d_point.shape[:-1] + (6,))
-        d_pose[..., :3] = d_point
-        d_pose[..., 3] = py * gz - pz * gy
-        d_pose[..., 4] = pz * gx - px * gz
-        d_pose[..., 5] = px * gy - py * gx
+        h = np.matmul(d_point, rotation, out=d_pose[..., :3])
+        x, y = self.points[:, None, 0], self.points[:, None, 1]
+        hx, hy, hz = h[..., 0], h[..., 1], h[..., 2]
+        np.multiply(y, hz, out=d_pose[..., 3])
+        np.multiply(-x, hz, out=d_pose[..., 4])
+        d_pose[..., 5] = x * hy - y * hx
         return pixels - self.pixels, [d_params, d_pose]
 
 
@@ -624,22 +692,7 @@ def calibrate_camera(
     if aspect:
         mask[0] = True
     corners = _Corners(cls, nd, has_skew, points, observed, ratio)
-    problem = Problem(
-        [
-            ParameterBlock("intrinsics", params, fixed=mask),
-            ParameterBlock("cams_from_target", poses.with_frames(("cam", "target"))),
-        ],
-        [
-            ResidualGroup(
-                "corners",
-                corners,
-                ["intrinsics", "cams_from_target"],
-                indices={"cams_from_target": corners.view_idx},
-                loss=loss,
-                loss_scale=loss_scale,
-            )
-        ],
-    )
+    problem = corners.problem(params, mask, poses, loss, loss_scale)
     solved = solve_least_squares(
         problem,
         max_iterations=max_iterations,
@@ -649,17 +702,18 @@ def calibrate_camera(
         progress=progress,
     )
     final = corners.params(np.asarray(solved.values["intrinsics"], dtype=np.float64))
-    final_poses = solved.values["cams_from_target"]
+    centred_poses = solved.values["cams_from_target"]
+    final_poses = corners.uncentred(centred_poses)
     camera = Camera(_build(cls, nd, has_skew, final), image_size=size)
     residuals = np.asarray(solved.residuals["corners"])
     squared = np.sum(residuals**2, axis=-1)
     rms = math.sqrt(float(np.mean(squared)))
     per_view = np.array([math.sqrt(float(np.mean(s))) for s in _split(squared, counts)])
-    _, valid = camera.model.project(corners.points_cam(final_poses), check_finite=False)
+    _, valid = camera.model.project(corners.points_cam(centred_poses), check_finite=False)
     free = ~mask
     if problem.groups[0].loss.is_trivial:
         covariance = _schur_covariance(
-            corners, solved.values["intrinsics"], final_poses, free, 2.0 * solved.final_cost
+            corners, solved.values["intrinsics"], centred_poses, free, 2.0 * solved.final_cost
         )
     else:
         covariance = solved.covariance("intrinsics", residual_variance="estimate")
@@ -679,6 +733,7 @@ def calibrate_camera(
             + "; it projects them, but pixels there cannot be undistorted (fit fewer "
             "coefficients, or fix some)"
         )
+    fold += _rational_pole(final, names, corners.points_cam(centred_poses))
     if success and covariance.rank is not None and covariance.num_gauge_freedoms:
         undetermined = _undetermined(covariance, names)
         success = False
@@ -769,6 +824,41 @@ def _fold_radius(model) -> str:
     if radius is None or not np.isfinite(radius):
         return ""
     return f" (normalized radius {float(radius):.3g})"
+
+
+def _rational_pole(params, names, points_cam) -> list[str]:
+    """A warning where the rational model's denominator (nearly) vanishes inside the corners.
+
+    The radial factor ``(1 + k1 s + k2 s^2 + k3 s^3) / (1 + k4 s + k5 s^2 + k6 s^3)``,
+    ``s = r^2``, has a pole where the denominator has a root ``s > 0`` (and
+    nearly one where a complex pair of roots lies close to the real axis). A fit
+    that puts one inside the corners has a numerator root beside it (else the
+    corners there would land far off): the pair nearly cancels, the
+    coefficients are not determined, and the cost keeps falling as the pair
+    narrows onto single corners (OpenCV's own left*.jpg: a pair at r = 0.288,
+    corners out to 0.56, neither OpenCV nor camgeo reaching a minimum).
+    """
+    if "k6" not in names:
+        return []
+    k4, k5, k6 = (float(params[names.index(name)]) for name in ("k4", "k5", "k6"))
+    z = points_cam[:, 2]
+    reach = float(np.max((points_cam[:, 0] ** 2 + points_cam[:, 1] ** 2) / (z * z)))
+    # The denominator's roots (complex ones near the real axis count: the
+    # denominator then dips close to zero at their real part).
+    roots = np.roots(np.trim_zeros([k6, k5, k4, 1.0], "f"))
+    dips = [float(root.real) for root in roots if 0.0 < root.real <= reach]
+    depth = [abs(1.0 + k4 * t + k5 * t * t + k6 * t**3) for t in dips]
+    inside = [t for t, d in zip(dips, depth, strict=True) if d <= _POLE_DEPTH]
+    if not inside:
+        return []
+    return [
+        f"the rational model's denominator 1 + k4 r^2 + k5 r^4 + k6 r^6 (1 at the centre) "
+        f"falls to {min(depth):.1e} at normalized radius {math.sqrt(min(inside)):.3g}, inside "
+        f"the corners (out to {math.sqrt(reach):.3g}): "
+        "a pole and a zero that nearly cancel, coefficients the data do not determine, and a "
+        "cost that keeps falling as the pair narrows onto single corners (fit 5 coefficients, "
+        "or fix k4, k5, k6)"
+    ]
 
 
 def _undetermined(covariance, names) -> str:

@@ -80,7 +80,7 @@ def test_readme_has_the_two_setup_commands_that_ci_runs():
     text = README.read_text(encoding="utf-8")
     install = _block_after("setup-command: install", text).strip()
     test = _block_after("setup-command: test", text).strip()
-    assert install == "pip install . && camgeo demo"
+    assert install == "pip install . && camgeo calibrate --demo"
     assert test == 'pip install torch==2.13.0 && pip install -e ".[test]" && pytest'
     assert text.count("<!-- setup-command:") == 2
     # .ci/run extracts the commands from README.md itself: check it finds these two.

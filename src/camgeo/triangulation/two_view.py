@@ -2,7 +2,8 @@
 
 Both work on rays of any camera model (unit bearings from ``unproject``),
 take the relative pose ``cam2_from_cam1`` (``X_cam2 = R X_cam1 + t``) and
-return points in camera 1's frame with a validity mask: a point is valid
+return points in camera 1's frame with a validity mask (the points come from
+the compiled kernel of :func:`~camgeo.triangulation.triangulate_points`): a point is valid
 when it lies in front of both cameras along its rays (positive depth
 ``y . X``, which also holds for fisheye rays that point sideways) and the
 two rays are not parallel.
@@ -46,7 +47,8 @@ def triangulate_two_view(
         baseline for a pose from :func:`camgeo.epipolar.recover_relative_pose`).
     method : {"linear", "midpoint"}
         ``"linear"``: the homogeneous least squares of ``y_k x (P_k X) = 0``
-        (Hartley & Zisserman sec. 12.2, on unit rays instead of pixels);
+        (Hartley & Zisserman sec. 12.2, on unit rays instead of pixels, in a
+        frame centred between the cameras and scaled by the baseline);
         ``"midpoint"``: the midpoint of the shortest segment between the two
         rays (sec. 12.5's midpoint method).
 
@@ -89,43 +91,28 @@ def triangulate_two_view(
 
 
 def triangulate_rays(y1, y2, rotation, translation, method="linear"):
-    """The unchecked kernel of :func:`triangulate_two_view` (NumPy arrays, one pose)."""
-    y1 = y1 / np.linalg.norm(y1, axis=-1, keepdims=True).clip(1e-300)
-    y2 = y2 / np.linalg.norm(y2, axis=-1, keepdims=True).clip(1e-300)
-    d2 = y2 @ rotation  # ray 2's direction in camera 1: R^T y2
-    centre2 = -rotation.T @ translation  # camera 2's centre in camera 1
-    sin = np.linalg.norm(np.cross(y1, d2), axis=-1)
-    if method == "midpoint":
-        # Minimize |a y1 - (c + b d2)|^2 over depths a, b: 2 x 2 normal equations.
-        k = np.sum(y1 * d2, axis=-1)
-        p, q = y1 @ centre2, d2 @ centre2
-        det = 1.0 - k * k
-        safe = np.where(sin > _PARALLEL_SIN, det, 1.0)
-        a = (p - k * q) / safe
-        b = (k * p - q) / safe
-        points = 0.5 * (a[:, None] * y1 + centre2 + b[:, None] * d2)
-    else:
-        # Rows of [y]_x [R | t] X = 0 for both views (camera 1: R = I, t = 0): (N, 6, 4).
-        n = len(y1)
-        p1 = np.concatenate([np.eye(3), np.zeros((3, 1))], axis=1)
-        p2 = np.concatenate([rotation, translation[:, None]], axis=1)
-        a = np.concatenate([_skew(y1) @ p1, _skew(y2) @ p2], axis=1)
-        _, _, vt = np.linalg.svd(a.reshape(n, 6, 4))
-        h = vt[:, -1]
-        w = h[:, 3]
-        ok_w = np.abs(w) > 1e-300
-        points = h[:, :3] / np.where(ok_w, w, 1.0)[:, None]
-    depth1 = np.sum(points * y1, axis=-1)
-    depth2 = np.sum((points @ rotation.T + translation) * y2, axis=-1)
-    valid = (
-        (sin > _PARALLEL_SIN) & (depth1 > 0) & (depth2 > 0) & np.all(np.isfinite(points), axis=-1)
-    )
-    return np.where(valid[:, None], points, 0.0), valid
+    """The unchecked kernel of :func:`triangulate_two_view` (NumPy arrays, one pose).
 
+    The points come from the compiled kernel of :func:`~camgeo.triangulation.triangulate_points`
+    (camera 1 as the world, camera 2 at ``cam2_from_cam1``).
+    """
+    from camgeo.triangulation import _kernels
 
-def _skew(v):
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
+    y1, y2 = np.ascontiguousarray(y1, np.float64), np.ascontiguousarray(y2, np.float64)
+    rotation = np.ascontiguousarray(rotation, np.float64)
+    translation = np.ascontiguousarray(translation, np.float64)
+    n = len(y1)
+    rotations = np.stack([np.eye(3), rotation])
+    centres = np.stack([np.zeros(3), -rotation.T @ translation])
+    rays = np.concatenate([y1, y2])
+    image_idx = np.repeat(np.array([0, 1], dtype=np.int64), n)
+    order = np.stack([np.arange(n), np.arange(n, 2 * n)], axis=1).reshape(-1)
+    offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
+    code = _kernels.METHOD_MIDPOINT if method == "midpoint" else _kernels.METHOD_LINEAR
+    points, _ = _kernels.triangulate(
+        rays, np.ones(2 * n, dtype=bool), image_idx, order, offsets, rotations, centres,
+        np.ones((2, 2)), code,
+    )  # fmt: skip
+    valid = _kernels.two_view_valid(points, y1, y2, rotation, translation, _PARALLEL_SIN)
+    points[~valid] = 0.0
+    return points, valid

@@ -34,6 +34,10 @@ adjustment plugs in here):
    solve: cache symbolic work (orderings, index maps) on it.
 
 Pass the solver as ``solve_least_squares(..., linear_solver=solver)``.
+
+The registered solvers: ``"dense"`` (Cholesky), ``"sparse"`` (SuperLU) and
+``"schur"`` (:mod:`camgeo.optim.schur`: eliminates the block-diagonal family,
+the points of a bundle adjustment, and solves the reduced camera system).
 """
 
 from __future__ import annotations
@@ -377,10 +381,18 @@ def solve_sparse(equations: NormalEquations) -> np.ndarray:
     return step
 
 
+def _solve_schur(equations: NormalEquations) -> np.ndarray:
+    """``camgeo.optim.schur.solve_schur``, imported on first use (it compiles numba kernels)."""
+    from camgeo.optim.schur import solve_schur
+
+    return solve_schur(equations)
+
+
 #: The linear solvers by name.
 LINEAR_SOLVERS: dict[str, Callable[[NormalEquations], np.ndarray]] = {
     "dense": solve_dense,
     "sparse": solve_sparse,
+    "schur": _solve_schur,
 }
 
 

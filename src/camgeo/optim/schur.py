@@ -1,0 +1,851 @@
+"""The Schur-complement linear solver: eliminate the block-diagonal family (the points).
+
+Ordered with the eliminated family ``e`` (the 3D points of a bundle
+adjustment: each of its blocks couples only with itself) last, the damped
+normal equations are
+
+    [ A    B ] [x_r]   [b_r]          A: the rest (cameras, intrinsics), any structure
+    [ B^T  C ] [x_e] = [b_e]          C: block diagonal, one small block C_j per point
+
+and eliminating ``x_e`` leaves the *reduced camera system*
+
+    S x_r = b_r - B C^-1 b_e,     S = A - B C^-1 B^T,
+    x_e   = C^-1 (b_e - B^T x_r)     (back-substitution, point by point)
+
+(Triggs et al., "Bundle adjustment - a modern synthesis", 2000, sec. 6.1;
+Ceres' ``DENSE_SCHUR`` and ``ITERATIVE_SCHUR``). Each point contributes
+``B_a C_j^-1 B_b^T`` for every pair (a, b) of rest blocks it is coupled
+with, so forming ``S`` costs ``sum_j (track length_j)^2`` small products,
+and the back-substitution one product per observation: both linear in the
+observations for bounded track lengths. With ``C_j = L_j L_j^T`` and
+``V = B L_j^-T`` the products are ``V_a V_b^T`` (one array read, not two);
+they are summed block pair by block pair over batches of points that fit
+the cache, so that S is written once per pair and batch (measured on 20
+cameras x 5,000 points: 6 ms a reduction, from 14 ms point by point).
+
+Two ways to solve the reduced system, chosen by its size:
+
+- up to ``SCHUR_DENSE_LIMIT`` columns (250 cameras of 6 coordinates): ``S``
+  is formed densely and factored by Cholesky (LAPACK);
+- above: preconditioned conjugate gradients on ``S`` without forming it
+  (each product ``S v = A v - B (C^-1 (B^T v))`` costs one pass over the
+  observations), preconditioned by the inverses of the diagonal blocks of
+  ``S`` (block Jacobi, Ceres' ``SCHUR_JACOBI``). An iteration's cost then
+  grows linearly with the observations.
+
+A system without a block-diagonal family to eliminate is handed to
+``solve_dense`` (or ``solve_sparse`` when large). The kernels are compiled
+with numba (loops over points, no temporaries); the symbolic work (which
+family, the rest's layout, the points' coupling lists) is done once per
+solve and kept on the pattern.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+__all__ = [
+    "solve_schur",
+    "make_schur_solver",
+    "schur_complement",
+    "back_substitute",
+    "point_covariances",
+    "SCHUR_DENSE_LIMIT",
+    "SingleThreadedBlas",
+]
+
+#: The reduced system is formed and factored densely up to this many columns
+#: (measured here: the Cholesky of 1,500 columns takes ~40 ms on one core);
+#: above, conjugate gradients on the implicit Schur complement.
+SCHUR_DENSE_LIMIT = 1500
+#: Conjugate gradients stop at this residual, relative to the right-hand side,
+#: or after PCG_MAX_ITERATIONS.
+PCG_TOLERANCE = 1e-10
+PCG_MAX_ITERATIONS = 1000
+
+#: The Schur complement sums the products of a batch of points at a time, block
+#: pair by block pair: the batch's rows (24 bytes each) stay in the L2 cache
+#: (1 MB of it) while S is written once per pair and batch instead of once per
+#: point and pair.
+BATCH_BYTES = 1 << 20
+
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+
+class SingleThreadedBlas:
+    """Run NumPy's and SciPy's OpenBLAS on one thread inside the block (no-op where not found).
+
+    Why: the dense pieces of a bundle adjustment are small (reduced systems
+    of at most ``SCHUR_DENSE_LIMIT`` columns, vectors of the parameters), and
+    OpenBLAS's worker threads spin while other processes hold the cores:
+    measured on a loaded 2-core machine, the Cholesky of 600 columns took up
+    to 160 ms with two threads against 15 ms with one, and a dot product of
+    15,000 numbers 15 ms. The heavy loops are compiled (numba) and run on
+    one thread anyway. The previous counts are restored on exit (what
+    threadpoolctl does, for these two libraries and one call).
+    """
+
+    _libs: list | None = None
+
+    def __enter__(self):
+        self.previous = []
+        for _, get, set_ in self._libraries():
+            count = get()
+            if count != 1:
+                set_(1)
+                self.previous.append((set_, count))
+        return self
+
+    def __exit__(self, *exc):
+        for set_, count in self.previous:
+            set_(count)
+        return False
+
+    @classmethod
+    def _libraries(cls):
+        if cls._libs is None:
+            cls._libs = []
+            import ctypes
+            import glob
+            import os
+
+            folders = [os.path.dirname(module.__file__) + ".libs" for module in (np, scipy)]
+            names = (
+                ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                ("openblas_get_num_threads", "openblas_set_num_threads"),
+            )
+            for folder in folders:
+                for path in glob.glob(os.path.join(folder, "lib*openblas*.so*")):
+                    try:
+                        lib = ctypes.CDLL(path)
+                    except OSError:  # pragma: no cover - not loadable here
+                        continue
+                    for get, set_ in names:
+                        if hasattr(lib, get) and hasattr(lib, set_):
+                            cls._libs.append((lib, getattr(lib, get), getattr(lib, set_)))
+                            break
+        return cls._libs
+
+
+class _Structure:
+    """What one solve needs to know about the pattern, found once (see the module docstring).
+
+    The coupling blocks ``B_a`` (rest block a x point j, ``d_a x d_e``) are
+    *entries*, sorted by point and, within a point, by column; their rows
+    (row ``p`` of ``B_a`` has column ``col_a + p`` in the reduced system)
+    are numbered in that order (``ent_row``), so that the kernels run over
+    plain arrays whatever the families' dimensions. Each iteration the
+    rows W are read once, into ``V = W L_j^-T`` (d_e, K) with
+    ``C_j = L_j L_j^T`` (:func:`_gather_rows`): the point's share of S is
+    then ``V V^T``.
+    """
+
+    def __init__(self, pattern, eliminate: str | None = None):
+        layout = pattern.layout
+        candidates = []
+        for a, family in enumerate(layout):
+            rows, cols = pattern.pairs.get((a, a), (None, None))
+            if rows is not None and len(rows) and np.all(rows == cols):
+                if eliminate is None or family.name == eliminate:
+                    candidates.append(a)
+        self.eliminated = None
+        if not candidates or len(layout) < 2:
+            return
+        # The largest block-diagonal family (by columns) unless one is named.
+        e = max(candidates, key=lambda a: (layout[a].size, -layout[a].dim))
+        rest = [a for a in range(len(layout)) if a != e]
+        self.eliminated = e
+        fam_e = layout[e]
+        self.dim_e = fam_e.dim
+        self.num_e = fam_e.num_blocks
+        rest_offset, block_base, offset, base = {}, {}, 0, 0
+        for a in rest:
+            rest_offset[a], block_base[a] = offset, base
+            offset += layout[a].size
+            base += layout[a].num_blocks
+        self.rest_size = offset
+        self.num_rest_blocks = base
+        self.rest_columns = np.concatenate(
+            [np.arange(layout[a].size) + layout[a].offset for a in rest]
+        )
+        self.e_columns = np.arange(fam_e.size) + fam_e.offset
+        self.block_dims = np.concatenate(
+            [np.full(layout[a].num_blocks, layout[a].dim, np.int64) for a in rest]
+        )
+        self.block_columns = np.concatenate(
+            [rest_offset[a] + np.arange(layout[a].num_blocks) * layout[a].dim for a in rest]
+        )
+        self.dmax = max((layout[a].dim for a in rest), default=1)
+        self.c_rows = pattern.pairs[(e, e)][0]
+        # The rest-rest blocks, at their flat positions in S (and the transposes).
+        n = self.rest_size
+        self.rest_pairs = {}
+        for (a, b), (rows, cols) in pattern.pairs.items():
+            if a == e or b == e:
+                continue
+            la, lb = layout[a], layout[b]
+            rr = rest_offset[a] + rows[:, None] * la.dim + np.arange(la.dim)
+            cc = rest_offset[b] + cols[:, None] * lb.dim + np.arange(lb.dim)
+            pos = (rr[:, :, None] * n + cc[:, None, :]).ravel()
+            pos_t = None if a == b else (cc[:, None, :] * n + rr[:, :, None]).ravel()
+            self.rest_pairs[(a, b)] = (pos, pos_t, rr, cc)
+        # The coupling entries, in the pairs' order, then sorted by (point, column).
+        self.couplings = []
+        points, columns, blocks, dims = [], [], [], []
+        for (a, b), (rows, cols) in pattern.pairs.items():
+            if (a == e) == (b == e):
+                continue
+            other, transpose = (a, False) if b == e else (b, True)
+            block_rows, point = (rows, cols) if b == e else (cols, rows)
+            d = layout[other].dim
+            self.couplings.append(((a, b), transpose, d))
+            points.append(point)
+            columns.append(rest_offset[other] + block_rows * d)
+            blocks.append(block_base[other] + block_rows)
+            dims.append(np.full(len(rows), d, np.int64))
+        if points:
+            point = np.concatenate(points).astype(np.int64)
+            column = np.concatenate(columns).astype(np.int64)
+            key = point * (n + 1) + column
+            if len(key) < 2 or np.all(key[1:] > key[:-1]):
+                order = np.arange(len(key))  # already sorted (points first in the layout)
+            else:
+                order = np.argsort(key, kind="stable")
+            self.ent_src = order.astype(np.int64)
+            self.ent_col = column[order]
+            self.ent_block = np.concatenate(blocks)[order].astype(np.int64)
+            self.ent_dim = np.concatenate(dims)[order]
+            counts = np.bincount(point, minlength=self.num_e)
+        else:
+            self.ent_src = self.ent_col = self.ent_block = self.ent_dim = np.zeros(0, np.int64)
+            counts = np.zeros(self.num_e, np.int64)
+        self.ent_ptr = np.zeros(self.num_e + 1, np.int64)
+        np.cumsum(counts, out=self.ent_ptr[1:])
+        self.ent_row = np.zeros(len(self.ent_dim) + 1, np.int64)
+        np.cumsum(self.ent_dim, out=self.ent_row[1:])
+        self.num_rows = int(self.ent_row[-1])
+        self.row_ptr = self.ent_row[self.ent_ptr]
+        # Per row: its column, its rest block and its position in the block.
+        entry_of_row = np.repeat(np.arange(len(self.ent_dim)), self.ent_dim)
+        self.row_pos = np.arange(self.num_rows) - self.ent_row[entry_of_row]
+        self.row_col = self.ent_col[entry_of_row] + self.row_pos
+        self.row_block = self.ent_block[entry_of_row]
+        self.ent_row = self.ent_row[:-1]
+        self.single = len(self.couplings) == 1
+        self._pairs = None
+
+    def block_pairs(self):
+        """The block pairs of S that points couple, and the records summed into each.
+
+        Returns ``(pair_ptr, pair_col (n, 2), pair_dim (n, 2), rec_a, rec_b, batch_ptr)``:
+        for each batch of points (``BATCH_BYTES`` of rows of V) and each pair of
+        rest blocks (a >= b by column) seen together by a point of the batch,
+        the first columns and dimensions of a and b, and for each such point the
+        first rows of a and of b; ``batch_ptr`` delimits each batch's groups
+        (distinct pairs, which threads could sum at once). Built on first use, in linear time:
+        ``sum_j k_j (k_j + 1) / 2`` records for k_j blocks per point.
+        """
+        if self._pairs is None:
+            counts = np.diff(self.ent_ptr)
+            num_records = int(np.sum(counts * (counts + 1) // 2))
+            row_bytes = 8 * self.dim_e * max(self.num_rows / max(self.num_e, 1), 1.0)
+            batch = max(16, int(BATCH_BYTES / row_bytes))
+            self._pairs = _pair_records(
+                self.ent_ptr, self.ent_block, self.ent_row, self.ent_col, self.ent_dim,
+                self.num_rest_blocks, batch, num_records,
+            )  # fmt: skip
+        return self._pairs
+
+    def source(self, values: dict):
+        """The coupling blocks as one array for :func:`_gather_rows`, and whether transposed.
+
+        One coupling family (poses and points): its assembled blocks as they
+        are, ``(E, d, d_e)`` or ``(E, d_e, d)``; several: stacked, padded and
+        transposed to ``(E, dmax, d_e)``.
+        """
+        if self.single:
+            pair, transpose, _ = self.couplings[0]
+            return values[pair], transpose
+        parts = []
+        for pair, transpose, d in self.couplings:
+            block = values[pair]
+            if transpose:
+                block = block.transpose(0, 2, 1)
+            if d < self.dmax:
+                padded = np.zeros((block.shape[0], self.dmax, self.dim_e))
+                padded[:, :d] = block
+                block = padded
+            parts.append(block)
+        return np.ascontiguousarray(np.concatenate(parts)), False
+
+
+def _structure(pattern, eliminate: str | None = None) -> _Structure:
+    key = ("schur", eliminate)
+    if key not in pattern.cache:
+        pattern.cache[key] = _Structure(pattern, eliminate)
+    return pattern.cache[key]
+
+
+# Kernels ---------------------------------------------------------------------------
+
+
+@_jit
+def _pair_records(ent_ptr, ent_block, ent_row, ent_col, ent_dim, nrb, batch, num_records):
+    """``block_pairs``: bucket each point's block pairs by (batch, pair) without sorting."""
+    num_points = ent_ptr.shape[0] - 1
+    slot = np.full(nrb * nrb, -1, np.int64)
+    touched = np.empty(num_records, np.int64)
+    group_key = np.empty(num_records, np.int64)
+    group_a = np.empty(num_records, np.int64)
+    group_b = np.empty(num_records, np.int64)
+    group_count = np.zeros(num_records, np.int64)
+    rec_a = np.empty(num_records, np.int64)
+    rec_b = np.empty(num_records, np.int64)
+    num_groups = 0
+    position = 0
+    batch_ptr = np.zeros((num_points + batch - 1) // batch + 1, np.int64)
+    for start in range(0, num_points, batch):
+        stop = min(start + batch, num_points)
+        first_group = num_groups
+        num_touched = 0
+        for j in range(start, stop):
+            for a in range(ent_ptr[j], ent_ptr[j + 1]):
+                for b in range(ent_ptr[j], a + 1):
+                    key = ent_block[a] * nrb + ent_block[b]
+                    if slot[key] < 0:
+                        slot[key] = num_groups
+                        group_key[num_groups] = key
+                        group_a[num_groups] = a
+                        group_b[num_groups] = b
+                        touched[num_touched] = key
+                        num_touched += 1
+                        num_groups += 1
+                    group_count[slot[key]] += 1
+        # Offsets of this batch's groups, then the records in place.
+        offsets = np.empty(num_groups - first_group + 1, np.int64)
+        offsets[0] = position
+        for g in range(first_group, num_groups):
+            offsets[g - first_group + 1] = offsets[g - first_group] + group_count[g]
+        fill = offsets[:-1].copy()
+        for j in range(start, stop):
+            for a in range(ent_ptr[j], ent_ptr[j + 1]):
+                for b in range(ent_ptr[j], a + 1):
+                    g = slot[ent_block[a] * nrb + ent_block[b]] - first_group
+                    rec_a[fill[g]] = ent_row[a]
+                    rec_b[fill[g]] = ent_row[b]
+                    fill[g] += 1
+        position = offsets[-1]
+        batch_ptr[start // batch + 1] = num_groups
+        for k in range(num_touched):
+            slot[touched[k]] = -1
+    pair_ptr = np.empty(num_groups + 1, np.int64)
+    pair_ptr[0] = 0
+    for g in range(num_groups):
+        pair_ptr[g + 1] = pair_ptr[g] + group_count[g]
+    pair_col = np.empty((num_groups, 2), np.int64)
+    pair_dim = np.empty((num_groups, 2), np.int64)
+    for g in range(num_groups):
+        pair_col[g, 0] = ent_col[group_a[g]]
+        pair_col[g, 1] = ent_col[group_b[g]]
+        pair_dim[g, 0] = ent_dim[group_a[g]]
+        pair_dim[g, 1] = ent_dim[group_b[g]]
+    return pair_ptr, pair_col, pair_dim, rec_a, rec_b, batch_ptr
+
+
+@_jit
+def _invert_point_blocks(c_blocks, inverse, lower_inverse):
+    """``inverse[j] = C_j^-1`` and ``lower_inverse[j] = L_j^-1`` (``C_j = L_j L_j^T``, Cholesky).
+
+    Returns False if a block is not positive definite.
+    """
+    n, d, _ = c_blocks.shape
+    lower = np.zeros((d, d))
+    y = np.zeros(d)
+    for j in range(n):
+        c = c_blocks[j]
+        for p in range(d):
+            for q in range(p + 1):
+                total = c[p, q]
+                for k in range(q):
+                    total -= lower[p, k] * lower[q, k]
+                if p == q:
+                    if not total > 0.0:
+                        return False
+                    lower[p, p] = np.sqrt(total)
+                else:
+                    lower[p, q] = total / lower[q, q]
+        # inverse = L^-T L^-1, column by column of the identity.
+        out = inverse[j]
+        li = lower_inverse[j]
+        for col in range(d):
+            for p in range(d):
+                total = 1.0 if p == col else 0.0
+                for k in range(p):
+                    total -= lower[p, k] * y[k]
+                y[p] = total / lower[p, p]
+                li[p, col] = y[p]
+            for p in range(d - 1, -1, -1):
+                total = y[p]
+                for k in range(p + 1, d):
+                    total -= lower[k, p] * out[k, col]
+                out[p, col] = total / lower[p, p]
+    return True
+
+
+@_jit
+def _gather_rows(row_ptr, row_col, ent_src, ent_row, ent_dim, src, transposed, l_inv, b_e, v, rhs):
+    """``V = W L_j^-T`` (d_e, K) from the coupling blocks, and ``rhs -= B C^-1 b_e``.
+
+    ``src`` holds the blocks ``B_a`` in the pairs' order, ``(E, d, d_e)``,
+    or ``(E, d_e, d)`` when ``transposed``; W are their rows, sorted. With
+    ``C_j = L_j L_j^T``, a point's share of S is ``V V^T``, of the rhs
+    ``V (L_j^-1 b_e)``, and the back-substitution needs V alone, so that W
+    is never stored. ``v`` is stored transposed, so that the pair kernel
+    reads consecutive rows of a block as consecutive numbers.
+    """
+    de = l_inv.shape[1]
+    point = 0
+    y = np.zeros(de)
+    for e in range(ent_src.shape[0]):
+        r0 = ent_row[e]
+        while r0 >= row_ptr[point + 1]:
+            point += 1
+        li = l_inv[point]
+        block = src[ent_src[e]]
+        for q in range(de):
+            value = 0.0
+            for k in range(q + 1):
+                value += li[q, k] * b_e[point, k]
+            y[q] = value
+        for p in range(ent_dim[e]):
+            row = r0 + p
+            total = 0.0
+            for q in range(de):
+                value = 0.0
+                for k in range(q + 1):
+                    value += (block[k, p] if transposed else block[p, k]) * li[q, k]
+                v[q, row] = value
+                total += value * y[q]
+            rhs[row_col[row]] -= total
+
+
+@_jit
+def _pair_products(s_matrix, pair_ptr, pair_col, pair_dim, rec_a, rec_b, batch_ptr, t, w):
+    """``S[a, b] -= sum over shared points of V_a V_b^T`` (``t``, ``w``: V), pair by pair.
+
+    Each (rest block a, rest block b) pair sums the products of the points
+    of a batch that see both (the records), so that S is written once per
+    pair and batch instead of once per point and pair, while the batch's
+    rows stay in the cache (measured: 2x faster than point by point). (The
+    pairs of one batch are distinct blocks of S, which threads could share
+    out; numba's prange made it 10x slower on the loaded 2-core machine
+    measured, so the loop is serial.)
+    """
+    de = t.shape[0]
+    size = pair_dim.max() if pair_dim.size else 1
+    acc = np.zeros((size, size))
+    for pair in range(pair_ptr.shape[0] - 1):
+        _pair_block(s_matrix, pair, pair_ptr, pair_col, pair_dim, rec_a, rec_b, t, w, de, acc)
+
+
+@_inline
+def _pair_block(s_matrix, pair, pair_ptr, pair_col, pair_dim, rec_a, rec_b, t, w, de, acc):
+    """One block of S: ``S[a, b] -= sum_r t_a(r) w_b(r)^T`` over the group's records."""
+    ca = pair_col[pair, 0]
+    cb = pair_col[pair, 1]
+    da = pair_dim[pair, 0]
+    db = pair_dim[pair, 1]
+    acc[:da, :db] = 0.0
+    if de == 3 and db == 6:
+        # Three rows of the block at a time, the eighteen sums in registers (measured
+        # 10 % faster than two rows, 40 % faster than a 6 x 6 array of sums).
+        lo = pair_ptr[pair]
+        hi = pair_ptr[pair + 1]
+        v0 = t[0]
+        v1 = t[1]
+        v2 = t[2]
+        u0 = w[0]
+        u1 = w[1]
+        u2 = w[2]
+        full = da - da % 3
+        for p in range(0, full, 3):
+            a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+            b0 = b1 = b2 = b3 = b4 = b5 = 0.0
+            c0 = c1 = c2 = c3 = c4 = c5 = 0.0
+            for r in range(lo, hi):
+                ra = rec_a[r] + p
+                rb = rec_b[r]
+                x0, x1, x2 = v0[ra], v1[ra], v2[ra]
+                y0, y1, y2 = v0[ra + 1], v1[ra + 1], v2[ra + 1]
+                z0, z1, z2 = v0[ra + 2], v1[ra + 2], v2[ra + 2]
+                w0, w1, w2 = u0[rb], u1[rb], u2[rb]
+                a0 += x0 * w0 + x1 * w1 + x2 * w2
+                b0 += y0 * w0 + y1 * w1 + y2 * w2
+                c0 += z0 * w0 + z1 * w1 + z2 * w2
+                w0, w1, w2 = u0[rb + 1], u1[rb + 1], u2[rb + 1]
+                a1 += x0 * w0 + x1 * w1 + x2 * w2
+                b1 += y0 * w0 + y1 * w1 + y2 * w2
+                c1 += z0 * w0 + z1 * w1 + z2 * w2
+                w0, w1, w2 = u0[rb + 2], u1[rb + 2], u2[rb + 2]
+                a2 += x0 * w0 + x1 * w1 + x2 * w2
+                b2 += y0 * w0 + y1 * w1 + y2 * w2
+                c2 += z0 * w0 + z1 * w1 + z2 * w2
+                w0, w1, w2 = u0[rb + 3], u1[rb + 3], u2[rb + 3]
+                a3 += x0 * w0 + x1 * w1 + x2 * w2
+                b3 += y0 * w0 + y1 * w1 + y2 * w2
+                c3 += z0 * w0 + z1 * w1 + z2 * w2
+                w0, w1, w2 = u0[rb + 4], u1[rb + 4], u2[rb + 4]
+                a4 += x0 * w0 + x1 * w1 + x2 * w2
+                b4 += y0 * w0 + y1 * w1 + y2 * w2
+                c4 += z0 * w0 + z1 * w1 + z2 * w2
+                w0, w1, w2 = u0[rb + 5], u1[rb + 5], u2[rb + 5]
+                a5 += x0 * w0 + x1 * w1 + x2 * w2
+                b5 += y0 * w0 + y1 * w1 + y2 * w2
+                c5 += z0 * w0 + z1 * w1 + z2 * w2
+            acc[p, 0], acc[p, 1], acc[p, 2] = a0, a1, a2
+            acc[p, 3], acc[p, 4], acc[p, 5] = a3, a4, a5
+            acc[p + 1, 0], acc[p + 1, 1], acc[p + 1, 2] = b0, b1, b2
+            acc[p + 1, 3], acc[p + 1, 4], acc[p + 1, 5] = b3, b4, b5
+            acc[p + 2, 0], acc[p + 2, 1], acc[p + 2, 2] = c0, c1, c2
+            acc[p + 2, 3], acc[p + 2, 4], acc[p + 2, 5] = c3, c4, c5
+        for p in range(full, da):
+            for r in range(lo, hi):
+                ra = rec_a[r] + p
+                rb = rec_b[r]
+                for q in range(6):
+                    acc[p, q] += v0[ra] * u0[rb + q] + v1[ra] * u1[rb + q] + v2[ra] * u2[rb + q]
+    else:
+        for r in range(pair_ptr[pair], pair_ptr[pair + 1]):
+            ra = rec_a[r]
+            rb = rec_b[r]
+            for p in range(da):
+                for q in range(db):
+                    total = 0.0
+                    for k in range(de):
+                        total += t[k, ra + p] * w[k, rb + q]
+                    acc[p, q] += total
+    for p in range(da):
+        for q in range(db):
+            s_matrix[ca + p, cb + q] -= acc[p, q]
+
+
+@_jit
+def _back_substitute(x_r, row_ptr, row_col, v, l_inv, b_e, x_e):
+    """``x_e[j] = C_j^-1 (b_e[j] - W_j^T x_r) = L_j^-T (L_j^-1 b_e[j] - V_j^T x_r)``."""
+    num_points = row_ptr.shape[0] - 1
+    de = l_inv.shape[1]
+    u = np.zeros(de)
+    for j in range(num_points):
+        li = l_inv[j]
+        for q in range(de):
+            value = 0.0
+            for k in range(q + 1):
+                value += li[q, k] * b_e[j, k]
+            u[q] = value
+        for p in range(row_ptr[j], row_ptr[j + 1]):
+            value = x_r[row_col[p]]
+            for k in range(de):
+                u[k] -= v[k, p] * value
+        for p in range(de):
+            total = 0.0
+            for k in range(p, de):
+                total += li[k, p] * u[k]
+            x_e[j, p] = total
+
+
+@_jit
+def _implicit_product(x, row_ptr, row_col, v, out):
+    """``out -= B C^-1 B^T x = V (V^T x)`` (the point part of ``S x``)."""
+    num_points = row_ptr.shape[0] - 1
+    de = v.shape[0]
+    u = np.zeros(de)
+    for j in range(num_points):
+        for k in range(de):
+            u[k] = 0.0
+        for p in range(row_ptr[j], row_ptr[j + 1]):
+            value = x[row_col[p]]
+            for k in range(de):
+                u[k] += v[k, p] * value
+        for p in range(row_ptr[j], row_ptr[j + 1]):
+            total = 0.0
+            for k in range(de):
+                total += v[k, p] * u[k]
+            out[row_col[p]] -= total
+
+
+@_jit
+def _diagonal_blocks(row_ptr, row_block, row_pos, w, t, out):
+    """``out[block] -= W_a C_j^-1 W_a^T``: the point part of S's diagonal blocks."""
+    num_points = row_ptr.shape[0] - 1
+    de = w.shape[0]
+    for j in range(num_points):
+        lo = row_ptr[j]
+        for p in range(lo, row_ptr[j + 1]):
+            q = p
+            while q >= lo and row_block[q] == row_block[p]:
+                total = 0.0
+                for k in range(de):
+                    total += t[k, p] * w[k, q]
+                target = out[row_block[p]]
+                target[row_pos[p], row_pos[q]] -= total
+                if q != p:
+                    target[row_pos[q], row_pos[p]] -= total
+                q -= 1
+
+
+# The solver ------------------------------------------------------------------------
+
+
+class _Parts:
+    """The numbers of one system split for the elimination, with the reduced rhs."""
+
+    def __init__(self, structure: _Structure, equations):
+        s = structure
+        values = equations._values
+        shift = equations.shift
+        b = -equations.gradient
+        e = s.eliminated
+        de, ne = s.dim_e, s.num_e
+        c_blocks = np.zeros((ne, de, de))
+        c_blocks[s.c_rows] = values[(e, e)]
+        diagonal = shift[s.e_columns].reshape(ne, de)
+        c_blocks[:, np.arange(de), np.arange(de)] += diagonal
+        self.c_inv = np.empty_like(c_blocks)
+        self.l_inv = np.zeros_like(c_blocks)
+        if not _invert_point_blocks(c_blocks, self.c_inv, self.l_inv):
+            raise np.linalg.LinAlgError("a point block of the damped system is not positive")
+        self.b_r = b[s.rest_columns]
+        self.b_e = np.ascontiguousarray(b[s.e_columns].reshape(ne, de))
+        self.shift_r = shift[s.rest_columns]
+        self.values = values
+        self.v = np.empty((de, s.num_rows))
+        self.rhs = self.b_r.copy()  # b_r - B C^-1 b_e
+        src, transposed = s.source(values)
+        _gather_rows(
+            s.row_ptr, s.row_col, s.ent_src, s.ent_row, s.ent_dim, src, transposed, self.l_inv,
+            self.b_e, self.v, self.rhs,
+        )  # fmt: skip
+
+
+def _rest_matrix(structure: _Structure, parts: _Parts) -> np.ndarray:
+    """``A`` with the shift on its diagonal, dense (rest_size, rest_size)."""
+    n = structure.rest_size
+    matrix = np.zeros(n * n)
+    for pair, (pos, pos_t, _, _) in structure.rest_pairs.items():
+        values = parts.values[pair].reshape(-1)
+        matrix[pos] = values
+        if pos_t is not None:
+            matrix[pos_t] = values
+    matrix = matrix.reshape(n, n)
+    matrix[np.diag_indices(n)] += parts.shift_r
+    return matrix
+
+
+def _reduced_lower(structure: _Structure, parts: _Parts):
+    """``S`` (its lower triangle is right; the upper is A's alone) and the reduced rhs."""
+    s = structure
+    s_matrix = _rest_matrix(s, parts)
+    pair_ptr, pair_col, pair_dim, rec_a, rec_b, batch_ptr = s.block_pairs()
+    _pair_products(
+        s_matrix, pair_ptr, pair_col, pair_dim, rec_a, rec_b, batch_ptr, parts.v, parts.v
+    )
+    return s_matrix, parts.rhs
+
+
+def schur_complement(equations, eliminate: str | None = None):
+    """The reduced camera system of ``equations`` (damped as given), dense.
+
+    Returns
+    -------
+    S : ndarray, shape (n_r, n_r)
+        ``A - B C^-1 B^T`` over the columns ``rest_columns`` (symmetric).
+    rhs : ndarray, shape (n_r,)
+        ``b_r - B C^-1 b_e`` with ``b = -gradient``.
+    rest_columns : ndarray of int, shape (n_r,)
+        The columns of the system the reduced one keeps (every family but the eliminated).
+    context : object
+        What :func:`back_substitute` and :func:`point_covariances` need.
+
+    Raises
+    ------
+    ValueError
+        If the system has no block-diagonal family to eliminate.
+    numpy.linalg.LinAlgError
+        If a point block is not positive definite.
+    """
+    structure = _structure(equations.pattern, eliminate)
+    if structure.eliminated is None:
+        raise ValueError("equations must have a block-diagonal family to eliminate; got none")
+    parts = _Parts(structure, equations)
+    s_matrix, rhs = _reduced_lower(structure, parts)
+    lower = np.tril(s_matrix)
+    s_matrix = lower + np.tril(s_matrix, -1).T
+    return s_matrix, rhs, structure.rest_columns, (structure, parts)
+
+
+def back_substitute(context, x_r: np.ndarray) -> np.ndarray:
+    """The whole step (n,) from the reduced solution ``x_r`` (see :func:`schur_complement`)."""
+    structure, parts = context
+    x_e = np.empty((structure.num_e, structure.dim_e))
+    _back_substitute(
+        x_r,
+        structure.row_ptr,
+        structure.row_col,
+        parts.v,
+        parts.l_inv,
+        parts.b_e,
+        x_e,
+    )
+    size = len(structure.rest_columns) + len(structure.e_columns)
+    step = np.empty(size)
+    step[structure.rest_columns] = x_r
+    step[structure.e_columns] = x_e.reshape(-1)
+    return step
+
+
+def point_covariances(context, s_inverse: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Marginal covariances (k, d_e, d_e) of chosen eliminated blocks from ``S^-1``.
+
+    ``Cov(x_e_j) = C_j^-1 + C_j^-1 W_j^T S^-1 W_j C_j^-1`` with ``W_j`` the
+    coupling rows of block j over the rest's columns.
+    """
+    structure, parts = context
+    out = np.empty((len(points), structure.dim_e, structure.dim_e))
+    for n, j in enumerate(points):
+        lo, hi = structure.row_ptr[j], structure.row_ptr[j + 1]
+        columns = structure.row_col[lo:hi]
+        t = parts.v[:, lo:hi].T @ parts.l_inv[j]  # W C_j^-1 = V L_j^-1
+        out[n] = parts.c_inv[j] + t.T @ s_inverse[np.ix_(columns, columns)] @ t
+    return out
+
+
+def _solve_iterative(structure: _Structure, parts: _Parts) -> np.ndarray:
+    """PCG on ``S x = rhs`` with block-Jacobi preconditioning, ``S`` never formed."""
+    s = structure
+    n = s.rest_size
+    rows, cols, data = [], [], []
+    for pair, (_, _, rr, cc) in s.rest_pairs.items():
+        values = parts.values[pair]
+        r = np.broadcast_to(rr[:, :, None], values.shape).ravel()
+        c = np.broadcast_to(cc[:, None, :], values.shape).ravel()
+        rows.append(r)
+        cols.append(c)
+        data.append(values.ravel())
+        if pair[0] != pair[1]:
+            rows.append(c)
+            cols.append(r)
+            data.append(values.ravel())
+    rows.append(np.arange(n))
+    cols.append(np.arange(n))
+    data.append(parts.shift_r)
+    a_matrix = scipy.sparse.csr_matrix(
+        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+    rhs = parts.rhs
+
+    def product(v):
+        out = a_matrix @ v
+        _implicit_product(v, s.row_ptr, s.row_col, parts.v, out)
+        return out
+
+    # Block-Jacobi: the diagonal blocks of S, inverted.
+    d = s.dmax
+    dims = s.block_dims
+    starts = s.block_columns
+    blocks = np.zeros((s.num_rest_blocks, d, d))
+    for k in range(d):
+        for m in range(d):
+            present = (k < dims) & (m < dims)
+            entries = a_matrix[starts[present] + k, starts[present] + m]
+            blocks[present, k, m] = np.asarray(entries).ravel()
+    _diagonal_blocks(s.row_ptr, s.row_block, s.row_pos, parts.v, parts.v, blocks)
+    pad = np.arange(d)[None, :] >= dims[:, None]
+    padded_block, padded_entry = np.nonzero(pad)
+    blocks[padded_block, padded_entry, padded_entry] = 1.0
+    try:
+        inverses = np.linalg.inv(blocks)
+    except np.linalg.LinAlgError:
+        inverses = np.zeros_like(blocks)
+        diagonal = np.abs(blocks[:, np.arange(d), np.arange(d)])
+        inverses[:, np.arange(d), np.arange(d)] = 1.0 / np.maximum(diagonal, 1e-300)
+    index = starts[:, None] + np.arange(d)[None, :]
+    valid = ~pad
+
+    def precondition(r):
+        padded = np.zeros((s.num_rest_blocks, d))
+        padded[valid] = r[index[valid]]
+        z = np.einsum("bij,bj->bi", inverses, padded)
+        out = np.empty(n)
+        out[index[valid]] = z[valid]
+        return out
+
+    x = np.zeros(n)
+    r = rhs.copy()
+    z = precondition(r)
+    p = z.copy()
+    rz = float(r @ z)
+    target = PCG_TOLERANCE * float(np.linalg.norm(rhs))
+    for _ in range(min(PCG_MAX_ITERATIONS, max(n, 1))):
+        if float(np.linalg.norm(r)) <= target:
+            break
+        q = product(p)
+        curvature = float(p @ q)
+        if not curvature > 0:
+            raise np.linalg.LinAlgError("the reduced system is not positive definite")
+        alpha = rz / curvature
+        x += alpha * p
+        r -= alpha * q
+        z = precondition(r)
+        rz_new = float(r @ z)
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x
+
+
+def make_schur_solver(eliminate: str | None = None):
+    """A ``solver(equations) -> step`` that eliminates the family named ``eliminate``.
+
+    ``None`` eliminates the largest block-diagonal family (by columns), which
+    is what :func:`solve_schur` does; bundle adjustment names its points.
+    """
+
+    def solver(equations) -> np.ndarray:
+        return solve_schur(equations, eliminate=eliminate)
+
+    return solver
+
+
+def solve_schur(equations, *, eliminate: str | None = None) -> np.ndarray:
+    """Solve the damped normal equations by eliminating a block-diagonal family.
+
+    See the module docstring: dense Cholesky of the reduced system up to
+    ``SCHUR_DENSE_LIMIT`` columns, block-Jacobi preconditioned conjugate
+    gradients above. Systems with nothing to eliminate go to the dense (or,
+    above ``DENSE_LIMIT`` columns, the sparse) solver. ``eliminate`` names
+    the family (default: the largest block-diagonal one).
+    """
+    structure = _structure(equations.pattern, eliminate)
+    if structure.eliminated is None:
+        from camgeo.optim.linear import DENSE_LIMIT, solve_dense, solve_sparse
+
+        return (solve_dense if equations.size <= DENSE_LIMIT else solve_sparse)(equations)
+    parts = _Parts(structure, equations)
+    if structure.rest_size <= SCHUR_DENSE_LIMIT:
+        if structure.rest_size == 0:
+            x_r = np.zeros(0)
+        else:
+            s_matrix, rhs = _reduced_lower(structure, parts)
+            # cho_factor reads the lower triangle only, which is the one filled.
+            with SingleThreadedBlas():
+                factor = scipy.linalg.cho_factor(
+                    s_matrix, lower=True, overwrite_a=True, check_finite=False
+                )
+                x_r = scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+    else:
+        x_r = _solve_iterative(structure, parts)
+    return back_substitute((structure, parts), x_r)

@@ -3,7 +3,18 @@ Lives here: ``bundle_adjust``, ``reconstruct``, ``Reconstruction`` (cameras, poi
 Not here: triangulation, the optimizer (``camgeo.optim``), files (``camgeo.io``).
 """
 
+from camgeo.reconstruction.bundle import BundleAdjustmentResult, BundleCovariance, bundle_adjust
 from camgeo.reconstruction.correspondences import CorrespondenceResult, find_image_correspondences
+from camgeo.reconstruction.incremental import ReconstructionResult, reconstruct
 from camgeo.reconstruction.model import Reconstruction
 
-__all__ = ["CorrespondenceResult", "Reconstruction", "find_image_correspondences"]
+__all__ = [
+    "BundleAdjustmentResult",
+    "BundleCovariance",
+    "CorrespondenceResult",
+    "Reconstruction",
+    "ReconstructionResult",
+    "bundle_adjust",
+    "find_image_correspondences",
+    "reconstruct",
+]

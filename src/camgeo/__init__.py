@@ -6,7 +6,10 @@ The main names live here; each subpackage documents what it holds:
 ``camgeo.conventions`` (other software's axes), ``camgeo.homogeneous``
 (homogeneous coordinates, 2D transforms, the DLT homography),
 ``camgeo.alignment`` (Umeyama), ``camgeo.observations`` (multi-view
-observations), ``camgeo.testing`` (synthetic scenes), ``camgeo.io``.
+observations), ``camgeo.calibration``, ``camgeo.pose``, ``camgeo.epipolar``
+(two views), ``camgeo.triangulation``, ``camgeo.reconstruction`` (bundle
+adjustment, the incremental driver), ``camgeo.testing`` (synthetic scenes),
+``camgeo.io``, ``camgeo.viz``.
 """
 
 from camgeo.alignment import SimilarityAlignment, align_camera_centers, align_points
@@ -17,6 +20,8 @@ from camgeo.imaging import sample_image, undistort_image
 from camgeo.lie import Pose, so3
 from camgeo.observations import Observations
 from camgeo.pose import find_camera_pose
+from camgeo.reconstruction import Reconstruction, bundle_adjust, reconstruct
+from camgeo.triangulation import triangulate_points
 
 __version__ = "0.1.0"
 
@@ -26,6 +31,10 @@ __all__ = [
     "calibrate_camera",
     "create_camera",
     "find_camera_pose",
+    "bundle_adjust",
+    "reconstruct",
+    "triangulate_points",
+    "Reconstruction",
     "sample_image",
     "undistort_image",
     "undistort_pixels",

@@ -1,6 +1,6 @@
 """Levenberg-Marquardt for sparse, block-structured least squares: ``solve_least_squares``.
-Lives here: parameter blocks, manifolds, residual groups, losses, linear solvers, covariances.
-Not here: calibration, pose refinement, bundle adjustment and its Schur solver (their pipelines).
+Lives here: parameter blocks, manifolds, residual groups, losses, linear solvers (dense, sparse,
+the Schur complement), covariances. Not here: calibration, pose refinement, bundle adjustment.
 """
 
 from camgeo.optim.check import JacobianCheck, JacobianError, check_jacobians
@@ -33,6 +33,7 @@ from camgeo.optim.losses import (
 )
 from camgeo.optim.manifolds import SE3, SO3, Euclidean, Manifold
 from camgeo.optim.problem import Evaluation, ParameterBlock, Problem, ResidualGroup
+from camgeo.optim.schur import solve_schur
 
 __all__ = [
     "ArctanLoss",
@@ -66,5 +67,6 @@ __all__ = [
     "make_loss",
     "solve_dense",
     "solve_least_squares",
+    "solve_schur",
     "solve_sparse",
 ]

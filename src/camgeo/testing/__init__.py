@@ -1,12 +1,13 @@
 """Ground truth for tests and benchmarks: synthetic scenes, asserts, the data locator.
 
-Lives here: seeded scene generators (``scenes``), ``assert_pose_close``,
+Lives here: seeded scene generators (``scenes``, ``bundle_scenes``), ``assert_pose_close``,
 the real-data locator (``data``) and hypothesis strategies (``strategies``,
 imported on demand since it needs hypothesis). Not here: the tests
 themselves (``tests/``) and benchmark drivers (``benchmarks/``).
 """
 
 from camgeo.testing.asserts import assert_pose_close
+from camgeo.testing.bundle_scenes import BundleScene, make_bundle_scene
 from camgeo.testing.data import data_path, data_root, has_data
 from camgeo.testing.scenes import (
     SyntheticScene,
@@ -20,12 +21,14 @@ from camgeo.testing.scenes import (
 )
 
 __all__ = [
+    "BundleScene",
     "assert_pose_close",
     "data_path",
     "data_root",
     "has_data",
     "SyntheticScene",
     "look_at",
+    "make_bundle_scene",
     "make_scene",
     "pinhole_intrinsics",
     "project_pinhole",

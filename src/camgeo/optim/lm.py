@@ -35,6 +35,7 @@ import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
+from camgeo._blas import with_one_blas_thread
 from camgeo._validation import check_positive, shape_text
 from camgeo.optim.assembly import Assembly
 from camgeo.optim.linear import NormalEquations, linear_solver_for
@@ -392,6 +393,7 @@ def _progress_printer(progress: Any, max_iterations: int):
     raise TypeError(f"progress must be False, True, 'tqdm' or a callable; got {progress!r}")
 
 
+@with_one_blas_thread
 def solve_least_squares(
     problem: Problem,
     *,

@@ -36,7 +36,7 @@ what was fixed; ``gauge="none"`` fixes nothing (the damping keeps the
 steps finite, but covariances are then singular).
 
 Threads. The solve runs NumPy's and SciPy's OpenBLAS on one thread
-(:class:`camgeo.optim.schur.SingleThreadedBlas`, restored afterwards): its
+(:class:`camgeo._blas.SingleThreadedBlas`, restored afterwards): its
 dense pieces are small and the heavy loops compiled, and OpenBLAS's worker
 threads spin on busy cores (measured: 4x slower solves on a loaded machine).
 """
@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from camgeo._backend import numpy_xp
+from camgeo._blas import SingleThreadedBlas
 from camgeo._validation import as_float_arrays, check_choice, check_positive
 from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.camera.models.pinhole import PinholeModel
@@ -66,7 +67,6 @@ from camgeo.optim import (
     solve_least_squares,
 )
 from camgeo.optim.schur import (
-    SingleThreadedBlas,
     make_schur_solver,
     point_covariances,
     schur_complement,

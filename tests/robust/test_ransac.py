@@ -206,6 +206,8 @@ def test_required_iterations():
         ({"threshold": 0.1, "confidence": 0.0}, r"confidence must be in \(0, 1\)"),
         ({"threshold": 0.1, "max_iterations": 0}, "max_iterations must be >= 1"),
         ({"threshold": 0.1, "min_iterations": -1}, "min_iterations must be >= 0"),
+        ({"threshold": 0.1, "lo_threshold_factor": 0.5}, "lo_threshold_factor must be >= 1"),
+        ({"threshold": 0.1, "lo_inner_samples": -1}, "lo_inner_samples must be >= 0"),
     ],
 )
 def test_ransac_rejects_bad_options(rng, kwargs, match):
@@ -221,3 +223,59 @@ def test_ransac_rejects_bad_estimators(rng):
         ransac(LineEstimator(np.zeros((1, 2))), threshold=0.1)
     with pytest.raises(TypeError, match="max_iterations must be an integer"):
         ransac(LineEstimator(np.zeros((5, 2))), threshold=0.1, max_iterations=10.5)
+
+
+class ScoredLineEstimator(LineEstimator):
+    """LineEstimator with the protocol's optional ``score``; records the bounds it is given."""
+
+    def __init__(self, points):
+        super().__init__(points)
+        self.bounds = []
+
+    def score(self, models, indices, threshold_sq, bound=math.inf):
+        self.bounds.append(bound)
+        errors = self.squared_errors(models, indices)
+        costs = np.cumsum(np.fmin(errors, threshold_sq), axis=1)
+        # Stop where the cost reaches the bound, as a compiled score may.
+        stop = np.minimum(np.argmax(costs >= bound, axis=1), errors.shape[1] - 1)
+        stopped = costs[np.arange(len(models)), stop] >= bound
+        last = np.where(stopped, stop, errors.shape[1] - 1)
+        inliers = np.cumsum(errors < threshold_sq, axis=1)[np.arange(len(models)), last]
+        return inliers, costs[np.arange(len(models)), last]
+
+
+def test_ransac_score_hook_gives_the_same_run(rng):
+    """An estimator's ``score`` replaces the engine's own counting: the same run, seed for seed."""
+    points, _ = _line_data(rng, num=1500, outlier_ratio=0.6)
+    plain = ransac(LineEstimator(points), threshold=0.01, rng=3)
+    estimator = ScoredLineEstimator(points)
+    scored = ransac(estimator, threshold=0.01, rng=3)
+    assert estimator.bounds and all(b == math.inf for b in estimator.bounds)
+    assert scored.num_iterations == plain.num_iterations
+    assert scored.num_rejected == plain.num_rejected
+    np.testing.assert_array_equal(scored.inlier_mask, plain.inlier_mask)
+    np.testing.assert_allclose(scored.model, plain.model, rtol=0, atol=1e-12)
+    assert scored.score == pytest.approx(plain.score, rel=1e-12)
+
+
+def test_ransac_wide_local_optimization_and_inner_samples(rng):
+    """The LO options: inner samples are scored with the cost to beat as bound; never worse."""
+    points, _ = _line_data(rng, num=1000, outlier_ratio=0.6, noise=0.004)
+    base = ransac(LineEstimator(points), threshold=0.01, rng=4)
+    estimator = ScoredLineEstimator(points)
+    wide = ransac(estimator, threshold=0.01, rng=4, lo_threshold_factor=3.0, lo_inner_samples=10)
+    assert wide.success and wide.num_local_optimizations >= 1
+    assert any(math.isfinite(b) for b in estimator.bounds)  # the inner samples' scoring
+    assert wide.score <= base.score * 1.01
+    np.testing.assert_allclose(_slope_intercept(wide.model), (-0.3, 0.1), atol=0.01)
+
+
+def test_ransac_wide_local_optimization_only_for_meaningful_models(rng):
+    """On structureless data with the chance probability, the wide LO does not run at all."""
+    points = rng.uniform(-1.0, 1.0, (300, 2))
+    estimator = ScoredLineEstimator(points)
+    estimator.chance_inlier_probability = lambda threshold: min(1.0, 2.2 * threshold)
+    result = ransac(estimator, threshold=0.01, rng=5, max_iterations=500,
+                    lo_threshold_factor=3.0, lo_inner_samples=10)  # fmt: skip
+    assert not result.success and "chance" in result.reason
+    assert all(b == math.inf for b in estimator.bounds)

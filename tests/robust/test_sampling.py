@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -58,3 +59,17 @@ def test_draw_samples_zero_samples(rng):
 def test_draw_samples_rejects_bad_sizes(rng, num_data, sample_size, num_samples):
     with pytest.raises(ValueError, match="sample_size|num_samples"):
         draw_samples(rng, num_data, sample_size, num_samples)
+
+
+def test_draw_samples_compiled_matches_the_reference(monkeypatch):
+    """The compiled shifting draws the same samples from the same seed as the reference."""
+    sampling = sys.modules["camgeo.robust.sampling"]
+    if sampling._kernels() is None:
+        pytest.skip("needs numba")
+    for num_data, sample_size, num in [(7, 7, 50), (1000, 7, 700), (30, 3, 1000), (5, 1, 10)]:
+        compiled = draw_samples(np.random.default_rng(3), num_data, sample_size, num)
+        monkeypatch.setattr(sampling, "_USE_COMPILED", False)
+        reference = draw_samples(np.random.default_rng(3), num_data, sample_size, num)
+        monkeypatch.setattr(sampling, "_USE_COMPILED", True)
+        np.testing.assert_array_equal(compiled, reference)
+    assert draw_samples(np.random.default_rng(0), 10, 3, 0).shape == (0, 3)

@@ -24,6 +24,7 @@ from camgeo.epipolar.estimators import (
     EssentialEstimator,
     FundamentalEstimator,
     HomographyEstimator,
+    fundamental_refit,
     refine_essential,
 )
 from camgeo.lie.se3 import Pose
@@ -47,9 +48,17 @@ __all__ = [
 _DEGENERATE_FRACTION = 0.9
 # The homography check of the fundamental estimator runs on at most this many inliers, with
 # at most this many samples: if a homography explains >= 90 % of them, a 4-point sample is
-# all-inlier with probability >= 0.65, and 200 samples miss it with probability < 1e-90.
-_DEGENERACY_SUBSET = 500
-_DEGENERACY_ITERATIONS = 200
+# all-inlier with probability >= 0.65, and 30 samples miss it with probability < 1e-13; the
+# fraction of 200 pairs is within 5 % of the true one (2.5 standard deviations).
+_DEGENERACY_SUBSET = 200
+_DEGENERACY_ITERATIONS = 30
+# The local optimization of the fundamental estimator: an inner RANSAC of 10 7-point samples
+# among the points within 2 thresholds, then refits that shrink that threshold to 1. Noisy
+# 7-point models, and those of samples with one outlier, agree with the true F only near their
+# sample (often with a third of the true inliers); refits on those inliers alone stay there
+# (the subset is nearly degenerate for F), which at 70 % outliers left a third of the runs at
+# ~60 % recall within 10,000 samples; the inner samples spread over the wider set escape.
+_FUNDAMENTAL_LO = {"lo_threshold_factor": 2.0, "lo_inner_samples": 10}
 
 
 def _pairs(pixels1, pixels2, minimum, check_finite):
@@ -260,9 +269,12 @@ def find_fundamental_matrix(
     Notes
     -----
     Minimal samples: :func:`camgeo.epipolar.solvers.fundamental_7pt` on
-    Hartley-normalized pixels; local optimization and the final fit: the
-    normalized 8-point (:func:`~camgeo.epipolar.solvers.fundamental_8pt`) on
-    the inliers, rank 2 enforced; MSAC scoring on the Sampson distance.
+    Hartley-normalized pixels; local optimization: an inner RANSAC of 10
+    7-point samples among the pairs within 2 thresholds of a new best
+    hypothesis, then the normalized 8-point
+    (:func:`~camgeo.epipolar.solvers.fundamental_8pt`) on the pairs within a
+    threshold shrinking from 2 thresholds to 1, rank 2 enforced; the final
+    fit: the 8-point on the inliers; MSAC scoring on the Sampson distance.
 
     Examples
     --------
@@ -284,7 +296,7 @@ def find_fundamental_matrix(
     if _identical(p1, p2):
         return FundamentalResult(None, fail_mask, False, "identical points in both views")
     estimator = FundamentalEstimator(p1, p2)
-    result = ransac(estimator, threshold_px, rng=rng, **options)
+    result = ransac(estimator, threshold_px, rng=rng, **options, **_FUNDAMENTAL_LO)
     if not result.success:
         return FundamentalResult(None, fail_mask, False, result.reason, ransac=result)
     fundamental, mask = result.model, result.inlier_mask
@@ -310,14 +322,10 @@ def _fundamental_final(estimator, fundamental, mask, threshold_px):
     inliers = np.flatnonzero(mask)
     if len(inliers) < 8:
         return None, True
-    from camgeo.epipolar.solvers.fundamental_8pt import fundamental_8pt
-
-    refit, valid = fundamental_8pt(estimator.pixels1[inliers], estimator.pixels2[inliers])
-    if not bool(valid):
+    refit, valid = fundamental_refit(estimator.pixels1, estimator.pixels2, inliers)
+    if not valid:
         return None, False
-    t2 = threshold_px**2
-    old = np.sum(np.fmin(estimator.squared_errors(fundamental[None])[0], t2))
-    new = np.sum(np.fmin(estimator.squared_errors(refit[None])[0], t2))
+    _, (old, new) = estimator.score(np.stack([fundamental, refit]), None, threshold_px**2)
     return (refit if new < old else None), True
 
 

@@ -14,6 +14,14 @@ probability for the engine's test against chance.
   8-point on rays projected onto the essential manifold on inliers.
 - :class:`HomographyEstimator`: pixels; the foundation's batched normalized
   DLT on 4-point samples; the squared transfer error in image 2.
+
+Each also has the engine's optional ``score`` (inlier counts and MSAC costs
+without the models x points array). Where numba is installed, float64 data
+is served by the compiled kernels of :mod:`camgeo.epipolar.solvers._kernels`
+(the 5-, 7- and 4-point solvers, the scores and errors, the least-squares
+refits); the vectorized code
+above stays the reference, and ``_USE_COMPILED = False`` runs it (the tests
+compare the two).
 """
 
 from __future__ import annotations
@@ -22,11 +30,63 @@ import numpy as np
 
 from camgeo.epipolar.metrics import ray_sampson_squared
 from camgeo.epipolar.solvers.fundamental_7pt import _solve as _solve_7pt
-from camgeo.epipolar.solvers.fundamental_8pt import fundamental_8pt, hartley_normalization
+from camgeo.epipolar.solvers.fundamental_8pt import (
+    DEGENERATE_RTOL,
+    fundamental_8pt,
+    hartley_normalization,
+)
+from camgeo.epipolar.solvers.relpose_5pt import _MIX as MIX_5PT
+from camgeo.epipolar.solvers.relpose_5pt import MAX_SOLUTIONS as MAX_5PT_SOLUTIONS
 from camgeo.epipolar.solvers.relpose_5pt import _solve as _solve_5pt
 from camgeo.homogeneous import homography_dlt
 
 __all__ = ["FundamentalEstimator", "EssentialEstimator", "HomographyEstimator", "essential_8pt"]
+
+#: Serve the estimators with the compiled kernels (``solvers/_kernels.py``) when numba is
+#: installed; tests switch it off to compare with the vectorized reference.
+_USE_COMPILED = True
+_KERNELS: list = []
+
+
+def _kernels():
+    """The compiled kernels module, or None without numba or when switched off."""
+    if not _USE_COMPILED:
+        return None
+    if not _KERNELS:
+        try:
+            from camgeo.epipolar.solvers import _kernels as kernels
+        except ImportError:
+            kernels = None
+        _KERNELS.append(kernels)
+    return _KERNELS[0]
+
+
+def _reference_score(estimator, models, indices, threshold_sq, bound=np.inf):
+    """Inlier counts (M,) and MSAC costs (M,) from ``squared_errors`` (the reference score)."""
+    errors = estimator.squared_errors(models, indices)
+    counts = np.count_nonzero(errors < threshold_sq, axis=1)
+    return counts, np.sum(np.fmin(errors, threshold_sq), axis=1)
+
+
+def _compiled_errors(kernel, models, indices, num_data, *data):
+    """Run an errors kernel of ``solvers/_kernels.py``: squared errors (M, n)."""
+    models = np.ascontiguousarray(models, dtype=np.float64)
+    indices = np.arange(num_data) if indices is None else np.asarray(indices, dtype=np.int64)
+    out = np.empty((len(models), len(indices)))
+    kernel(models, *data, indices, out)
+    return out
+
+
+def _compiled_score(kernel, models, indices, num_data, threshold_sq, bound, *data):
+    """Run a score kernel of ``solvers/_kernels.py`` on contiguous float64 models."""
+    models = np.ascontiguousarray(models, dtype=np.float64)
+    if indices is None:
+        indices = np.arange(num_data)
+    counts = np.empty(len(models), dtype=np.int64)
+    costs = np.empty(len(models))
+    indices = np.asarray(indices, dtype=np.int64)
+    kernel(models, *data, indices, float(threshold_sq), float(bound), counts, costs)
+    return counts, costs
 
 
 def _sampson_squared_pixels(fundamentals, h1, h2):
@@ -50,6 +110,23 @@ def _band_probability(threshold, area, diagonal):
     return min(1.0, 2.0 * np.sqrt(2.0) * threshold * diagonal / area)
 
 
+def fundamental_refit(pixels1, pixels2, indices):
+    """The normalized 8-point fit ``(F, valid)`` of the pairs ``indices`` of pixels (N, 2).
+
+    :func:`~camgeo.epipolar.solvers.fundamental_8pt` on ``pixels[indices]``; where numba
+    is installed, the normal matrix is accumulated and solved by compiled loops (no
+    N x 9 system, Jacobi eigen-decompositions).
+    """
+    kernels = _kernels()
+    if kernels is None:
+        fundamental, valid = fundamental_8pt(pixels1[indices], pixels2[indices])
+        return fundamental, bool(valid)
+    fundamental = np.empty((3, 3))
+    indices = np.asarray(indices, dtype=np.int64)
+    valid = kernels.fundamental_refit(pixels1, pixels2, indices, DEGENERATE_RTOL, fundamental)
+    return fundamental, bool(valid)
+
+
 class FundamentalEstimator:
     """Pixel correspondences for :func:`camgeo.robust.ransac`: 7-point samples, Sampson errors.
 
@@ -59,10 +136,11 @@ class FundamentalEstimator:
     sample_size = 7
 
     def __init__(self, pixels1: np.ndarray, pixels2: np.ndarray):
-        self.pixels1, self.pixels2 = pixels1, pixels2
+        self.pixels1 = np.ascontiguousarray(pixels1, dtype=np.float64)
+        self.pixels2 = np.ascontiguousarray(pixels2, dtype=np.float64)
         self.num_data = len(pixels1)
-        self._n1, self._t1 = hartley_normalization(pixels1)
-        self._n2, self._t2 = hartley_normalization(pixels2)
+        self._n1, self._t1 = hartley_normalization(self.pixels1)
+        self._n2, self._t2 = hartley_normalization(self.pixels2)
         ones = np.ones((self.num_data, 1))
         self._h1 = np.concatenate([pixels1, ones], 1)
         self._h2 = np.concatenate([pixels2, ones], 1)
@@ -72,19 +150,38 @@ class FundamentalEstimator:
         self._area, self._diagonal = float(extent[0] * extent[1]), float(np.hypot(*extent))
 
     def solve(self, samples):
+        kernels = _kernels()
+        if kernels is not None:
+            models = np.empty((len(samples), 3, 3, 3))
+            counts = np.empty(len(samples), dtype=np.int64)
+            kernels.fundamental_7pt_batch(self._n1, self._n2, np.asarray(samples, np.int64),
+                                          self._t1, self._t2, models, counts)  # fmt: skip
+            return models, counts
         models, counts = _solve_7pt(self._n1[samples], self._n2[samples])
         models = self._t2.T @ models @ self._t1
         models /= np.linalg.norm(models, axis=(-2, -1), keepdims=True).clip(1e-300)
         return models, counts
 
     def squared_errors(self, models, indices=None):
+        kernels = _kernels()
+        if kernels is not None:
+            return _compiled_errors(kernels.sampson_errors, models, indices, self.num_data,
+                                    self.pixels1, self.pixels2)  # fmt: skip
         if indices is None:
             return _sampson_squared_pixels(models, self._h1, self._h2)
         return _sampson_squared_pixels(models, self._h1[indices], self._h2[indices])
 
+    def score(self, models, indices, threshold_sq, bound=np.inf):
+        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
+        kernels = _kernels()
+        if kernels is None:
+            return _reference_score(self, models, indices, threshold_sq)
+        return _compiled_score(kernels.sampson_score, models, indices, self.num_data,
+                               threshold_sq, bound, self.pixels1, self.pixels2)  # fmt: skip
+
     def refine(self, model, inliers):
-        fundamental, valid = fundamental_8pt(self.pixels1[inliers], self.pixels2[inliers])
-        return fundamental if bool(valid) else None
+        fundamental, valid = fundamental_refit(self.pixels1, self.pixels2, inliers)
+        return fundamental if valid else None
 
     def chance_inlier_probability(self, threshold):
         return _band_probability(threshold, self._area, self._diagonal)
@@ -122,6 +219,8 @@ def _so3_exp(w):
 _LM_ITERATIONS = 10
 _LM_DIFF_STEP = 1e-7
 _LM_DAMPING = 1e-4
+# The rotations (6, 2, 3, 3) of the 6 forward-difference steps (of U, then of V).
+_LM_ROT_STEPS = _so3_exp((_LM_DIFF_STEP * np.eye(6)).reshape(6, 2, 3))
 
 
 def _signed_sampson(essentials, rays1, rays2):
@@ -154,8 +253,16 @@ def refine_essential(essential, rays1, rays2, iterations=_LM_ITERATIONS, weights
     if np.linalg.det(v) < 0:
         v = -v
     diag = np.diag([1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    steps = _LM_DIFF_STEP * np.eye(6)
-    rot_steps = _so3_exp(steps.reshape(6, 2, 3))  # (6, 2, 3, 3)
+    rot_steps = _LM_ROT_STEPS
+    kernels = _kernels()
+    if kernels is not None:  # the same loop, compiled
+        sqrt_w = np.broadcast_to(np.asarray(sqrt_w, dtype=np.float64), (len(rays1),))
+        return kernels.refine_essential_lm(
+            np.ascontiguousarray(u), np.ascontiguousarray(v),
+            np.ascontiguousarray(rays1, dtype=np.float64),
+            np.ascontiguousarray(rays2, dtype=np.float64), np.ascontiguousarray(sqrt_w),
+            rot_steps, iterations, _LM_DIFF_STEP, _LM_DAMPING,
+        )  # fmt: skip
 
     def model(u, v):
         return u @ diag @ v.T
@@ -208,17 +315,31 @@ class EssentialEstimator:
     sample_size = 5
 
     def __init__(self, rays1, rays2, focal_px, *, usable=None, image_area_px=None):
-        self.rays1, self.rays2 = rays1, rays2
+        self.rays1 = np.ascontiguousarray(rays1, dtype=np.float64)
+        self.rays2 = np.ascontiguousarray(rays2, dtype=np.float64)
         self.num_data = len(rays1)
+        self._usable_all = None
         self.focal_px = float(focal_px)
         self._f2 = self.focal_px**2
         self._usable = usable
         self._area = image_area_px
 
     def solve(self, samples):
+        kernels = _kernels()
+        if kernels is not None:
+            models = np.empty((len(samples), MAX_5PT_SOLUTIONS, 3, 3))
+            counts = np.empty(len(samples), dtype=np.int64)
+            kernels.relpose_5pt_batch(self.rays1[samples], self.rays2[samples], MIX_5PT, models,
+                                      counts)  # fmt: skip
+            return models, counts
         return _solve_5pt(self.rays1[samples], self.rays2[samples])
 
     def squared_errors(self, models, indices=None):
+        kernels = _kernels()
+        if kernels is not None:
+            data = (self.rays1, self.rays2, self._usable_mask(), self._f2)
+            return _compiled_errors(kernels.ray_sampson_errors, models, indices, self.num_data,
+                                    *data)  # fmt: skip
         if indices is None:
             errors = ray_sampson_squared(models, self.rays1, self.rays2) * self._f2
             usable = self._usable
@@ -230,6 +351,21 @@ class EssentialEstimator:
             errors[:, ~usable] = np.inf
         return errors
 
+    def score(self, models, indices, threshold_sq, bound=np.inf):
+        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
+        kernels = _kernels()
+        if kernels is None:
+            return _reference_score(self, models, indices, threshold_sq)
+        return _compiled_score(kernels.ray_sampson_score, models, indices, self.num_data,
+                               threshold_sq, bound, self.rays1, self.rays2,
+                               self._usable_mask(), self._f2)  # fmt: skip
+
+    def _usable_mask(self):
+        if self._usable_all is None:
+            self._usable_all = (np.ones(self.num_data, dtype=bool) if self._usable is None
+                                else np.ascontiguousarray(self._usable, dtype=bool))  # fmt: skip
+        return self._usable_all
+
     def refine(self, model, inliers):
         """Levenberg-Marquardt on the Sampson errors of ``inliers``, from ``model``."""
         return refine_essential(model, self.rays1[inliers], self.rays2[inliers])
@@ -238,6 +374,58 @@ class EssentialEstimator:
         if self._area is None:
             return 0.0
         return _band_probability(threshold, self._area, np.sqrt(2.0 * self._area))
+
+
+_H_RTOL = float(np.sqrt(np.finfo(np.float64).eps))
+
+
+def homography_normal_dlt(points_src, points_dst):
+    """The normalized DLT of N >= 4 pairs (N, 2) through its 9 x 9 normal matrix.
+
+    The same fit, degeneracy tests and scaling as :func:`camgeo.homogeneous.homography_dlt`
+    (repeated points, a rank-deficient system, a singular solution; ``H[2, 2] = 1``), with
+    the null vector from ``eigh`` of ``A^T A`` instead of an SVD of the 2N x 9 system ``A``:
+    several times cheaper for N = 1000, and as accurate on Hartley-normalized points.
+    Returns ``(H, valid)``.
+    """
+    params = []
+    normalized = []
+    for points in (points_src, points_dst):
+        centre = points.mean(axis=0)
+        centred = points - centre
+        spread = np.sqrt(np.sum(centred * centred, axis=1)).mean()
+        scale = np.sqrt(2.0) / (spread if spread > 0 else 1.0)
+        params += [centre[0], centre[1], scale, spread, np.abs(points).max()]
+        normalized.append(centred * scale)
+    src, dst = normalized
+    n = len(src)
+    system = np.zeros((2 * n, 9))
+    system[:n, 0:2], system[:n, 2] = -src, -1.0
+    system[n:, 3:5], system[n:, 5] = -src, -1.0
+    system[:n, 6:8], system[:n, 8] = dst[:, :1] * src, dst[:, 0]
+    system[n:, 6:8], system[n:, 8] = dst[:, 1:] * src, dst[:, 1]
+    return _homography_from_normal(system.T @ system, params)
+
+
+def _homography_from_normal(normal, params):
+    """``(H, valid)`` of the DLT normal matrix (9, 9) and the normalization ``params`` (10,).
+
+    ``params`` as ``_kernels.homography_normal_matrix`` gives them: centroid, scale,
+    spread and largest |coordinate| of the source points, then of the destination points.
+    """
+    c1x, c1y, s1, spread1, largest1, c2x, c2y, s2, spread2, largest2 = (float(p) for p in params)
+    eigenvalues, vectors = np.linalg.eigh(normal)
+    sv = np.sqrt(np.clip(eigenvalues, 0.0, None))
+    h_n = vectors[:, 0].reshape(3, 3)
+    valid = spread1 > _H_RTOL * largest1 and spread2 > _H_RTOL * largest2
+    valid = valid and bool(np.all(np.isfinite(sv))) and sv[1] > _H_RTOL * sv[-1]
+    valid = valid and abs(np.linalg.det(h_n)) > _H_RTOL / np.sqrt(27.0)
+    t_src = np.array([[s1, 0.0, -s1 * c1x], [0.0, s1, -s1 * c1y], [0.0, 0.0, 1.0]])
+    inv_dst = np.array([[1.0 / s2, 0.0, c2x], [0.0, 1.0 / s2, c2y], [0.0, 0.0, 1.0]])
+    h = inv_dst @ h_n @ t_src
+    norm = np.linalg.norm(h)
+    h22 = h[2, 2]
+    return h / (h22 if abs(h22) > _H_RTOL * norm else np.copysign(norm, h22)), bool(valid)
 
 
 class HomographyEstimator:
@@ -251,17 +439,36 @@ class HomographyEstimator:
     sample_size = 4
 
     def __init__(self, pixels1, pixels2):
-        self.pixels1, self.pixels2 = pixels1, pixels2
+        self.pixels1 = np.ascontiguousarray(pixels1, dtype=np.float64)
+        self.pixels2 = np.ascontiguousarray(pixels2, dtype=np.float64)
         self.num_data = len(pixels1)
         self._h1 = np.concatenate([pixels1, np.ones((self.num_data, 1))], 1)
         extent = np.maximum(np.ptp(pixels2, axis=0), 1.0)
         self._area = float(extent[0] * extent[1])
 
     def solve(self, samples):
+        kernels = _kernels()
+        if kernels is not None:
+            h = np.empty((len(samples), 3, 3))
+            valid = np.empty(len(samples), dtype=bool)
+            kernels.homography_4pt_batch(self.pixels1[samples], self.pixels2[samples], h, valid)
+            return h[:, None], valid[:, None]
         h, valid = homography_dlt(self.pixels1[samples], self.pixels2[samples], check_finite=False)
         return np.asarray(h)[:, None], np.asarray(valid)[:, None]
 
+    def score(self, models, indices, threshold_sq, bound=np.inf):
+        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
+        kernels = _kernels()
+        if kernels is None:
+            return _reference_score(self, models, indices, threshold_sq)
+        return _compiled_score(kernels.transfer_score, models, indices, self.num_data,
+                               threshold_sq, bound, self.pixels1, self.pixels2)  # fmt: skip
+
     def squared_errors(self, models, indices=None):
+        kernels = _kernels()
+        if kernels is not None:
+            return _compiled_errors(kernels.transfer_errors, models, indices, self.num_data,
+                                    self.pixels1, self.pixels2)  # fmt: skip
         h1 = self._h1 if indices is None else self._h1[indices]
         p2 = self.pixels2 if indices is None else self.pixels2[indices]
         mapped = models @ h1.T  # (M, 3, n)
@@ -273,8 +480,14 @@ class HomographyEstimator:
         return np.where(ok, dx * dx + dy * dy, np.inf)
 
     def refine(self, model, inliers):
-        h, valid = homography_dlt(self.pixels1[inliers], self.pixels2[inliers], check_finite=False)
-        return np.asarray(h) if bool(valid) else None
+        kernels = _kernels()
+        if kernels is None:
+            h, valid = homography_normal_dlt(self.pixels1[inliers], self.pixels2[inliers])
+        else:
+            h = np.empty((3, 3))
+            indices = np.asarray(inliers, dtype=np.int64)
+            valid = kernels.homography_refit(self.pixels1, self.pixels2, indices, h)
+        return h if valid else None
 
     def chance_inlier_probability(self, threshold):
         return min(1.0, np.pi * threshold * threshold / self._area)

@@ -44,6 +44,17 @@ and optionally:
     Used by the local optimization (least squares on the inliers, Lebeda et
     al.'s LO-RANSAC); None when the refit fails. Without it the engine runs
     no local optimization.
+``score(models, indices, threshold_sq, bound=inf) -> (counts, costs)``
+    The inlier counts (M,) int (``errors < threshold_sq``) and MSAC costs
+    (M,) (``sum min(errors, threshold_sq)``) of models (M, *model_shape) on
+    the points ``indices`` (n,) int, or all for None: what the engine
+    computes from ``squared_errors`` itself when it is absent. An estimator
+    gives it to score many hypotheses without the (M, n) array of errors
+    (a compiled loop); the engine then asks ``squared_errors`` only for the
+    inlier masks of the few models it keeps. It may stop scoring a model
+    once its cost reaches ``bound`` (the engine passes one only where it
+    wants the model of least cost below it): that model's cost is then any
+    value ``>= bound`` and its count too low.
 ``chance_inlier_probability(threshold) -> float``
     The probability that a point unrelated to a model falls within the
     threshold of it (for points spread over an image of area A and a
@@ -99,8 +110,10 @@ most ``_MAX_BATCH``):
 2. **Early rejection** on subsets (the bail-out test of Capel, "An
    effective bail-out test for RANSAC consensus scoring", BMVC 2005, in
    blocks): every hypothesis is scored on the first 32 points of a random
-   permutation of the data, drawn once per run, then the survivors on the
-   first 128, 512 and 2048. With ``w`` the inlier ratio of the best
+   permutation of the data, drawn once per run (64 when the best ratio so
+   far is so low that no hypothesis could fail on 32: ``(1 - w)^32`` above
+   the test's level), then the survivors on the first 128, 512 and 2048.
+   With ``w`` the inlier ratio of the best
    hypothesis so far (or of this batch's best on the points seen), a
    hypothesis that is as good has ``Binomial(b, w)`` inliers among b points;
    after each block, those with fewer inliers than the 0.1 % quantile of that
@@ -128,7 +141,18 @@ most ``_MAX_BATCH``):
    cost decreases; the refit becomes the best when its cost is lower.
    Deciding on the unrefined inlier count (as PoseLib does) keeps the
    refitted best from shutting out every unrefined hypothesis of a better
-   basin, which happens on noisy data where refits gain a lot.
+   basin, which happens on noisy data where refits gain a lot. A hypothesis
+   whose inliers are nearly all (``_LO_SAME_BASIN``) inliers of the last
+   refitted model is not refitted again: it lies in the same basin. Two
+   options make the local optimization stronger for noisy minimal models
+   (the epipolar estimators use them): ``lo_inner_samples`` minimal samples
+   drawn among the points within ``lo_threshold_factor`` thresholds of the
+   hypothesis (the inner RANSAC of Chum, Matas & Kittler's LO-RANSAC, 2003),
+   and refits on the points within a threshold that shrinks from
+   ``lo_threshold_factor`` times the threshold to the threshold (Lebeda et
+   al.'s iterative least squares); both only for hypotheses that chance
+   cannot explain. Where the estimator gives ``score``, the inner samples
+   are scored with the cost to beat as bound.
 5. **Adaptive stopping**: with k inliers of N for the best model, a sample
    is all-inlier with probability ``P = prod_{i<m} (k - i) / (N - i)``; after
    ``log(1 - confidence) / log(1 - P)`` samples, one all-inlier sample has
@@ -140,6 +164,7 @@ Randomness comes only from ``rng``: a seed reproduces a run exactly.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -166,8 +191,13 @@ _CHECKPOINTS = (32, 128, 512, 2048)
 _BAIL_OUT_ALPHA = 1e-3
 # Hypotheses of one batch scored on all points, at most: the best on the subset.
 _MAX_SURVIVORS = 16
-# Local optimization: refits per new best, while the cost decreases.
+# Local optimization: refits per new best, while the cost decreases; with a wide threshold,
+# these many refits shrink it to the threshold before those.
 _LO_ITERATIONS = 4
+_LO_WIDE_ITERATIONS = 2
+# A hypothesis with more inliers than any before it is not refitted when this fraction of its
+# inliers are inliers of the last local optimization's model (it lies in the same basin).
+_LO_SAME_BASIN = 0.95
 
 
 @runtime_checkable
@@ -285,6 +315,8 @@ def ransac(
     min_inliers: int | None = None,
     local_optimization: bool = True,
     early_rejection: bool = True,
+    lo_threshold_factor: float = 1.0,
+    lo_inner_samples: int = 0,
     rng: Any = None,
 ) -> RansacResult:
     """Find the model most data agree with, robustly to outliers (LO-MSAC).
@@ -312,6 +344,17 @@ def ransac(
     early_rejection : bool
         Drop hypotheses that fail the bail-out test on a subset before
         scoring them on every point.
+    lo_threshold_factor : float
+        >= 1. Above 1, the local optimization starts from the points within
+        this many thresholds of the model and shrinks that threshold to the
+        threshold over its first refits (for noisy minimal models, whose
+        inliers at the threshold cover only part of the true ones).
+    lo_inner_samples : int
+        >= 0. Minimal samples of the local optimization's inner RANSAC, drawn
+        among the points within ``lo_threshold_factor`` thresholds of the
+        model (0: none). Both options apply only to hypotheses whose inliers
+        chance cannot explain (where the estimator gives the chance inlier
+        probability).
     rng : numpy.random.Generator, int or None
         The randomness; a seed reproduces the run.
 
@@ -351,9 +394,18 @@ def ransac(
             f"estimator must have num_data >= sample_size; got num_data={n}, sample_size={m}"
         )
     min_inliers = m + 1 if min_inliers is None else _check_count("min_inliers", min_inliers, 1)
+    lo_threshold_factor = float(lo_threshold_factor)
+    if not lo_threshold_factor >= 1.0:
+        raise ValueError(f"lo_threshold_factor must be >= 1; got {lo_threshold_factor}")
+    lo_options = (lo_threshold_factor, _check_count("lo_inner_samples", lo_inner_samples, 0))
     rng = as_rng(rng)
     refine = getattr(estimator, "refine", None) if local_optimization else None
     t2 = threshold * threshold
+    score = getattr(estimator, "score", None)
+    if score is None:
+        score = functools.partial(_score_from_errors, estimator)
+    chance = getattr(estimator, "chance_inlier_probability", None)
+    p0 = None if chance is None else min(max(float(chance(threshold)), 0.0), 1.0)
 
     order = rng.permutation(n)
     best_model: np.ndarray | None = None
@@ -364,6 +416,7 @@ def ransac(
     # the local optimization, and the reference of the early rejection (raw hypotheses are
     # compared with raw hypotheses; a refitted model has more inliers than any of them).
     best_raw_count = 0
+    lo_mask = None  # the inliers of the last local optimization's result
     needed = math.inf
     drawn = num_models = num_degenerate = num_rejected = num_lo = 0
 
@@ -385,37 +438,53 @@ def ransac(
         if len(hypotheses) == 0:
             continue
         if early_rejection:
-            hypotheses, dropped = _bail_out(estimator, hypotheses, order, best_raw_count, n, t2)
+            hypotheses, dropped = _bail_out(score, hypotheses, order, best_raw_count, n, t2)
             num_rejected += dropped
             if len(hypotheses) == 0:
                 continue
-        errors = estimator.squared_errors(hypotheses)
-        inliers = errors < t2
-        scores = np.sum(np.fmin(errors, t2), axis=1)
-        counts = np.count_nonzero(inliers, axis=1)
+        counts, scores = score(hypotheses, None, t2)
         i = int(np.argmin(scores))
         changed = False
         if scores[i] < best_score:
-            best_model, best_score, best_mask = hypotheses[i], float(scores[i]), inliers[i]
+            best_model, best_score = hypotheses[i], float(scores[i])
+            best_mask = _inlier_mask(estimator, best_model, t2)
             changed = True
         # Local optimization of the hypothesis with the most inliers so far (PoseLib's rule:
         # a refitted best would otherwise shut out every raw hypothesis of a better basin).
         j = int(np.argmax(counts))
         if refine is not None and counts[j] > best_raw_count:
-            model, score, mask, improved = _local_optimization(
-                estimator, refine, hypotheses[j], float(scores[j]), inliers[j], t2
-            )
-            num_lo += improved
-            if score < best_score:
-                best_model, best_score, best_mask = model, score, mask
-                changed = True
+            mask_j = best_mask if j == i and changed else _inlier_mask(estimator, hypotheses[j], t2)
+            if not _same_basin(mask_j, lo_mask):
+                # The wide refits and inner samples only for a hypothesis that chance cannot
+                # explain: on data without structure they would fit a model to noise.
+                options = lo_options
+                if options != (1.0, 0) and p0 is not None:
+                    if _log10_nfa(int(counts[j]), n, m, p0, num_models) >= 0.0:
+                        options = (1.0, 0)
+                model, lo_score, mask, improved = _local_optimization(
+                    estimator,
+                    refine,
+                    hypotheses[j],
+                    float(scores[j]),
+                    mask_j,
+                    t2,
+                    options,
+                    rng,
+                    score,
+                )
+                num_lo += improved
+                lo_mask = mask
+                if lo_score < best_score:
+                    best_model, best_score, best_mask = model, lo_score, mask
+                    changed = True
         best_raw_count = max(best_raw_count, int(counts[j]))
         if changed:
             best_count = int(np.count_nonzero(best_mask))
             needed = required_iterations(best_count, n, m, confidence)
 
     stop_reason = "confidence" if drawn >= needed and drawn >= min_iterations else "max_iterations"
-    reason = _failure(estimator, best_model, best_count, min_inliers, threshold, num_models, n, m)
+    reason = _failure(estimator, best_model, best_count, best_raw_count, min_inliers, threshold,
+                      num_models, n, m)  # fmt: skip
     counts_kw = dict(
         num_iterations=drawn,
         num_models=num_models,
@@ -444,20 +513,41 @@ def _check_count(name: str, value: Any, minimum: int) -> int:
     return int(value)
 
 
-def _bail_out(estimator, hypotheses, order, best_count, n, t2):
+def _same_basin(mask, lo_mask):
+    """Whether the inliers ``mask`` are nearly all (``_LO_SAME_BASIN``) inliers of the last
+    local optimization's model: refitting them would land on that model again."""
+    if lo_mask is None:
+        return False
+    count = int(np.count_nonzero(mask))
+    return int(np.count_nonzero(mask & lo_mask)) >= _LO_SAME_BASIN * count
+
+
+def _score_from_errors(estimator, models, indices, t2, bound=math.inf):
+    """The protocol's ``score`` from ``squared_errors``: inlier counts and MSAC costs (M,)."""
+    errors = estimator.squared_errors(models, indices)
+    return np.count_nonzero(errors < t2, axis=1), np.sum(np.fmin(errors, t2), axis=1)
+
+
+def _inlier_mask(estimator, model, t2):
+    """The inliers (N,) bool of one model."""
+    return estimator.squared_errors(np.asarray(model)[None])[0] < t2
+
+
+def _bail_out(score, hypotheses, order, best_count, n, t2):
     """Capel's bail-out test at growing checkpoints: the survivors, and how many were dropped.
 
-    ``best_count`` is the inlier count of the best hypothesis so far (unrefined).
+    ``score`` is the estimator's (see the protocol); ``best_count`` is the inlier count
+    of the best hypothesis so far (unrefined).
     """
     count = np.zeros(len(hypotheses), dtype=np.int64)
     partial = np.zeros(len(hypotheses))
     alive = np.arange(len(hypotheses))
     start = 0
-    for stop in _CHECKPOINTS:
+    for stop in _checkpoints(best_count / n):
         stop = min(stop, n)
-        errors = estimator.squared_errors(hypotheses[alive], order[start:stop])
-        count[alive] += np.count_nonzero(errors < t2, axis=1)
-        partial[alive] += np.sum(np.fmin(errors, t2), axis=1)
+        block_counts, block_costs = score(hypotheses[alive], order[start:stop], t2)
+        count[alive] += block_counts
+        partial[alive] += block_costs
         # The reference ratio: the best model's, or this batch's best on the points so far.
         w = max(best_count / n, int(count[alive].max()) / stop)
         alive = alive[count[alive] > _binomial_lower_quantile(stop, w, _BAIL_OUT_ALPHA)]
@@ -469,6 +559,24 @@ def _bail_out(estimator, hypotheses, order, best_count, n, t2):
     return hypotheses[alive], len(hypotheses) - len(alive)
 
 
+@functools.lru_cache(maxsize=1024)
+def _checkpoints(w: float) -> tuple[int, ...]:
+    """The checkpoints of the bail-out test for the best (unrefined) inlier ratio ``w``.
+
+    ``_CHECKPOINTS``, with the first doubled while it is too short for the test to drop
+    anything: a hypothesis as good as the best has no inlier among b points with
+    probability ``(1 - w)^b``, which must be below ``_BAIL_OUT_ALPHA``. At 70 % outliers
+    the raw ratio is near 0.12: 32 points test nothing, 64 drop most bad hypotheses.
+    """
+    first, rest = _CHECKPOINTS[0], _CHECKPOINTS[1:]
+    if 0.0 < w < 1.0:
+        needed = math.log(_BAIL_OUT_ALPHA) / math.log1p(-w)
+        while first < needed and 2 * first < rest[0]:
+            first *= 2
+    return (first, *rest)
+
+
+@functools.lru_cache(maxsize=4096)
 def _binomial_lower_quantile(n: int, w: float, alpha: float) -> int:
     """The largest k with ``P(Binomial(n, w) <= k) < alpha`` (-1 when there is none)."""
     w = min(max(w, 1e-9), 1.0 - 1e-9)
@@ -481,28 +589,77 @@ def _binomial_lower_quantile(n: int, w: float, alpha: float) -> int:
     return int(below[-1]) if len(below) else -1
 
 
-def _local_optimization(estimator, refine, model, score, mask, t2):
-    """Refit to the inliers while the MSAC cost decreases (Lebeda et al. 2012, LO')."""
+def _local_optimization(estimator, refine, model, score, mask, t2, options, rng, score_fn):
+    """Refit to the inliers while the MSAC cost decreases (Lebeda et al. 2012, LO').
+
+    ``options`` is ``(factor, inner)``. With ``inner`` > 0, first an inner RANSAC: that
+    many minimal samples drawn among the points within ``factor`` thresholds of the
+    model, solved and scored on all points; the best of them (by MSAC cost) seeds the
+    refits when it beats the model (Chum et al.'s LO-RANSAC). With ``factor`` > 1,
+    the refits take the points within a threshold that shrinks from ``factor`` times
+    the threshold to the threshold (Lebeda et al.'s iterative least squares), whatever
+    their cost: from a rough model (a noisy or contaminated sample) the wide set holds
+    more of the true inliers. The refits at the threshold itself stop when the cost
+    stops decreasing. Returns the best model by MSAC cost, its cost and inliers, and
+    how many refits lowered the cost.
+    """
+    factor, inner = options
     improved = 0
-    for _ in range(_LO_ITERATIONS):
-        inliers = np.flatnonzero(mask)
+    current, current_errors = model, None
+    if factor > 1.0 or inner > 0:
+        current_errors = estimator.squared_errors(np.asarray(model)[None])[0]
+    if inner > 0:
+        pool = np.flatnonzero(current_errors < factor * factor * t2)
+        m = estimator.sample_size
+        if len(pool) > m:
+            samples = pool[draw_samples(rng, len(pool), m, inner)]
+            models, valid = estimator.solve(samples)
+            valid = np.asarray(valid)
+            if valid.dtype != bool:
+                valid = np.arange(models.shape[1]) < valid[:, None]
+            hypotheses = models[valid]
+            if len(hypotheses):
+                _, costs = score_fn(hypotheses, None, t2, score)
+                i = int(np.argmin(costs))
+                if costs[i] < score:
+                    current = hypotheses[i]
+                    current_errors = estimator.squared_errors(current[None])[0]
+                    model, score, mask = current, float(costs[i]), current_errors < t2
+                    improved += 1
+    steps = _LO_ITERATIONS if factor <= 1.0 else _LO_ITERATIONS + _LO_WIDE_ITERATIONS
+    for step in range(steps):
+        k = max(factor + (1.0 - factor) * step / max(_LO_WIDE_ITERATIONS, 1), 1.0)
+        wide = k > 1.0
+        if wide:
+            inliers = np.flatnonzero(current_errors < k * k * t2)
+        else:
+            current, inliers = model, np.flatnonzero(mask)
         if len(inliers) <= estimator.sample_size:
             break
-        candidate = refine(model, inliers)
+        candidate = refine(current, inliers)
         if candidate is None:
             break
         candidate = np.asarray(candidate)
         errors = estimator.squared_errors(candidate[None])[0]
         candidate_score = float(np.sum(np.fmin(errors, t2)))
-        if not candidate_score < score:
+        current, current_errors = candidate, errors
+        if candidate_score < score:
+            model, score, mask = candidate, candidate_score, errors < t2
+            improved += 1
+        elif not wide:
             break
-        model, score, mask = candidate, candidate_score, errors < t2
-        improved += 1
     return model, score, mask, improved
 
 
-def _failure(estimator, model, count, min_inliers, threshold, num_models, n, m) -> str:
-    """Why the best model is not a success ("" when it is one)."""
+def _failure(estimator, model, count, raw_count, min_inliers, threshold, num_models, n, m) -> str:
+    """Why the best model is not a success ("" when it is one).
+
+    The test against chance counts ``raw_count``, the most inliers of a hypothesis as the
+    solver returned it: the ``num_models`` tests are of those; a refit to the inliers of
+    one of them is no new test, and on structureless data it gains inliers by fitting
+    the noise (a 7-point model refitted to the ~10 points that one of 20,000 hypotheses
+    explains by chance explains ~18 of 300).
+    """
     if model is None:
         return "no minimal sample gave a model: every sample was degenerate"
     if count < min_inliers:
@@ -510,10 +667,10 @@ def _failure(estimator, model, count, min_inliers, threshold, num_models, n, m) 
     chance = getattr(estimator, "chance_inlier_probability", None)
     if chance is not None:
         p0 = min(max(float(chance(threshold)), 0.0), 1.0)
-        log10_nfa = _log10_nfa(count, n, m, p0, num_models)
+        log10_nfa = _log10_nfa(raw_count, n, m, p0, num_models)
         if log10_nfa > 0.0:
             return (
-                f"the best model's {count} inliers of {n} are what chance gives: "
+                f"the best hypothesis' {raw_count} inliers of {n} are what chance gives: "
                 f"{num_models} models tested with a chance inlier probability of {p0:.3g} "
                 f"would give one as good {10.0 ** min(log10_nfa, 300.0):.3g} times"
             )

@@ -3,7 +3,9 @@
 :func:`draw_samples` returns ``S`` rows of ``m`` distinct indices in
 ``[0, N)``, each row uniform over the ``m``-subsets, in ``O(S m^2)`` array
 operations and without rejection, so that a RANSAC batch of thousands of
-samples costs a few vectorized passes (no Python loop per sample).
+samples costs a few vectorized passes (no Python loop per sample). Where
+numba is installed, the shifting runs in a compiled loop on the same random
+integers (``_sampling_kernels.py``): the same samples.
 """
 
 from __future__ import annotations
@@ -11,6 +13,24 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["draw_samples"]
+
+#: Shift the draws with the compiled loop (``_sampling_kernels.py``) when numba is installed;
+#: tests switch it off to compare with the vectorized reference.
+_USE_COMPILED = True
+_KERNELS: list = []
+
+
+def _kernels():
+    """The compiled kernels module, or None without numba or when switched off."""
+    if not _USE_COMPILED:
+        return None
+    if not _KERNELS:
+        try:
+            from camgeo.robust import _sampling_kernels as kernels
+        except ImportError:
+            kernels = None
+        _KERNELS.append(kernels)
+    return _KERNELS[0]
 
 
 def draw_samples(rng: np.random.Generator, num_data: int, sample_size: int, num_samples: int):
@@ -61,6 +81,14 @@ def draw_samples(rng: np.random.Generator, num_data: int, sample_size: int, num_
         )
     if num_samples < 0:
         raise ValueError(f"num_samples must be >= 0; got {num_samples}")
+    kernels = _kernels()
+    if kernels is not None:
+        # The same integers as the loop below draws (one call, in the same order).
+        high = (num_data - np.arange(sample_size, dtype=np.int64))[:, None]
+        draws = rng.integers(0, high, size=(sample_size, num_samples), dtype=np.int64)
+        samples = np.empty((num_samples, sample_size), dtype=np.int64)
+        kernels.shift_draws(draws, samples)
+        return samples
     samples = np.empty((num_samples, sample_size), dtype=np.int64)
     taken_sorted = np.empty((num_samples, 0), dtype=np.int64)
     for k in range(sample_size):

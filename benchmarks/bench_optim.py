@@ -77,7 +77,8 @@ def bench_calibration_shaped(quick: bool) -> list[Row]:
 
 
 def bench_bundle_adjustment_shaped(quick: bool) -> list[Row]:
-    """200 poses + 2,000 points, 10,000 observations: camgeo (sparse LU) vs SciPy trf (lsmr)."""
+    """200 poses + 2,000 points, 10,000 observations: camgeo ("auto": the Schur complement) vs
+    SciPy trf (lsmr)."""
     cameras, points = (20, 200) if quick else (200, 2000)
     sample = synthetic.bundle_adjustment_like(0, num_cameras=cameras, num_points=points)
     size = f"{cameras}x6 + {points}x3 params, {points * 5:,} obs"

@@ -434,10 +434,13 @@ def solve_least_squares(
     initial_damping : float
         The first lambda, relative to Marquardt's diagonal (Ceres' initial
         trust region radius of 1e4 is lambda = 1e-4: nearly Gauss-Newton).
-    linear_solver : {"auto", "dense", "sparse"} or callable
+    linear_solver : {"auto", "dense", "sparse", "schur"} or callable
         ``"dense"``: Cholesky of the assembled matrix; ``"sparse"``: SuperLU
-        on a CSR matrix; ``"auto"``: dense up to ``DENSE_LIMIT`` (1000)
-        free columns, else sparse; a callable ``solver(equations) -> step``
+        on a CSR matrix; ``"schur"``: the Schur complement on the families
+        that remain once a block-diagonal one (points) is eliminated
+        (:mod:`camgeo.optim.schur`); ``"auto"``: dense up to ``DENSE_LIMIT``
+        (1000) columns, else Schur where a family couples only with itself,
+        else sparse; a callable ``solver(equations) -> step``
         (:mod:`camgeo.optim.linear` says how to write one).
     progress : bool, "tqdm" or callable
         True prints one line per iteration; ``"tqdm"`` shows a progress
@@ -482,7 +485,7 @@ def solve_least_squares(
     num_rows = [out.residuals.shape[0] for out in outputs]
     compiled = _Compiled(problem, outputs)
     assembly = compiled.assembly
-    solver = linear_solver_for(linear_solver, assembly.size)
+    solver = linear_solver_for(linear_solver, assembly.pattern)
     whitened, cost, residual_norm = _whiten_all(problem, outputs)
     state = _State(values, outputs, whitened, cost, residual_norm)
     initial_cost = cost

@@ -20,8 +20,6 @@ from camgeo.imaging import sample_image, undistort_image
 from camgeo.lie import Pose, so3
 from camgeo.observations import Observations
 from camgeo.pose import find_camera_pose
-from camgeo.reconstruction import Reconstruction, bundle_adjust, reconstruct
-from camgeo.triangulation import triangulate_points
 
 __version__ = "0.1.0"
 
@@ -47,3 +45,24 @@ __all__ = [
     "so3",
     "__version__",
 ]
+
+# Imported on first use: these modules compile numba kernels, and importing numba
+# would double the time ``import camgeo`` takes.
+_LAZY = {
+    "Reconstruction": "camgeo.reconstruction",
+    "bundle_adjust": "camgeo.reconstruction",
+    "reconstruct": "camgeo.reconstruction",
+    "triangulate_points": "camgeo.triangulation",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'camgeo' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -33,7 +33,6 @@ from camgeo.optim.losses import (
 )
 from camgeo.optim.manifolds import SE3, SO3, Euclidean, Manifold
 from camgeo.optim.problem import Evaluation, ParameterBlock, Problem, ResidualGroup
-from camgeo.optim.schur import solve_schur
 
 __all__ = [
     "ArctanLoss",
@@ -70,3 +69,12 @@ __all__ = [
     "solve_schur",
     "solve_sparse",
 ]
+
+
+def __getattr__(name: str):
+    # The Schur solver compiles numba kernels: imported on first use.
+    if name == "solve_schur":
+        from camgeo.optim.schur import solve_schur
+
+        return solve_schur
+    raise AttributeError(f"module 'camgeo.optim' has no attribute {name!r}")

@@ -35,6 +35,8 @@ __all__ = [
     "check_same_size",
     "check_positive",
     "check_open_interval",
+    "check_at_least",
+    "check_count",
     "check_choice",
     "as_rng",
 ]
@@ -236,6 +238,23 @@ def check_open_interval(name: str, value: Any, low: float, high: float) -> float
     if not low < value < high:
         raise ValueError(f"{name} must be in ({low:g}, {high:g}); got {value:g}")
     return value
+
+
+def check_at_least(name: str, value: Any, low: float) -> float:
+    """``value`` as a float, refusing anything below ``low``."""
+    value = _scalar(name, value)
+    if value < low:
+        raise ValueError(f"{name} must be >= {low:g}; got {value:g}")
+    return value
+
+
+def check_count(name: str, value: Any, minimum: int = 0) -> int:
+    """``value`` as an int, refusing bools, non-integers and anything below ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an int; got {type(value).__name__}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}; got {value}")
+    return int(value)
 
 
 def check_choice(name: str, value: Any, choices) -> Any:

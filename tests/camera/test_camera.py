@@ -913,3 +913,14 @@ def test_as_camera_list_accepts_sequences_and_batches_and_names_problems():
         as_camera_list("cameras", [batched])
     with pytest.raises(TypeError, match="must be a sequence of Camera; got str"):
         as_camera_list("cameras", "abc")
+
+
+def test_identity_key_tells_equal_intrinsics():
+    a = create_camera(fx=500.0, image_size=(640, 480)).model
+    same = create_camera(fx=500.0, image_size=(640, 480)).model
+    other = create_camera(fx=501.0, image_size=(640, 480)).model
+    distorted = create_camera(fx=500.0, distortion=np.zeros(4), image_size=(640, 480)).model
+    assert a.identity_key() == same.identity_key()
+    assert hash(a.identity_key()) == hash(same.identity_key())
+    assert a.identity_key() != other.identity_key()
+    assert a.identity_key() != distorted.identity_key()  # same values, other structure

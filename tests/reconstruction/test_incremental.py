@@ -86,3 +86,13 @@ def test_reconstruct_rejects_bad_input(scene):
         reconstruct(scene.observations, [camera] * 2)
     with pytest.raises(ValueError, match="threshold_px"):
         reconstruct(scene.observations, [camera] * 8, threshold_px=0.0)
+    with pytest.raises(ValueError, match="min_angle_deg must be >= 0; got -1"):
+        reconstruct(scene.observations, [camera] * 8, min_angle_deg=-1.0)
+    with pytest.raises(ValueError, match="min_pair_points must be >= 6; got 5"):
+        reconstruct(scene.observations, [camera] * 8, min_pair_points=5)
+    with pytest.raises(TypeError, match="min_register_points must be an int; got float"):
+        reconstruct(scene.observations, [camera] * 8, min_register_points=6.0)
+    with pytest.raises(ValueError, match="growth must be > 1; got 1"):
+        reconstruct(scene.observations, [camera] * 8, growth=1.0)
+    with pytest.raises(ValueError, match="loss must be one of"):
+        reconstruct(scene.observations, [camera] * 8, loss="squared")

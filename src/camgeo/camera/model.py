@@ -27,6 +27,8 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
+
 from camgeo import _backend
 from camgeo._validation import as_float_arrays
 
@@ -131,6 +133,12 @@ class CameraModel:
     def with_params(self, params: Any) -> CameraModel:
         """The same model (same structure) with other parameter values."""
         raise NotImplementedError
+
+    def identity_key(self) -> tuple:
+        """A hashable key, equal for models of one type with the same parameter names and
+        values (compared in float64): what tells cameras that share intrinsics."""
+        params = np.ascontiguousarray(_backend.to_numpy(self._params), dtype=np.float64)
+        return (type(self), self._param_names, params.shape, params.tobytes())
 
     def __getitem__(self, index) -> CameraModel:
         if not self.shape:

@@ -42,23 +42,19 @@ from camgeo.homogeneous import homography_dlt
 
 __all__ = ["FundamentalEstimator", "EssentialEstimator", "HomographyEstimator", "essential_8pt"]
 
-#: Serve the estimators with the compiled kernels (``solvers/_kernels.py``) when numba is
-#: installed; tests switch it off to compare with the vectorized reference.
+#: Serve the estimators with the compiled kernels (``solvers/_kernels.py``); tests switch
+#: it off to compare with the vectorized reference.
 _USE_COMPILED = True
-_KERNELS: list = []
 
 
 def _kernels():
-    """The compiled kernels module, or None without numba or when switched off."""
+    """The compiled kernels module (imported on first use, as it compiles), or None when
+    switched off."""
     if not _USE_COMPILED:
         return None
-    if not _KERNELS:
-        try:
-            from camgeo.epipolar.solvers import _kernels as kernels
-        except ImportError:
-            kernels = None
-        _KERNELS.append(kernels)
-    return _KERNELS[0]
+    from camgeo.epipolar.solvers import _kernels as kernels
+
+    return kernels
 
 
 def _reference_score(estimator, models, indices, threshold_sq, bound=np.inf):

@@ -90,19 +90,14 @@ _BISECTIONS = 48
 #: Serve NumPy maps with the compiled kernel where it applies (tests switch it off to
 #: compare with the array-API reference).
 _USE_COMPILED = True
-_KERNELS: list = []
 _POOL: list = []
 
 
 def _kernels():
-    """The compiled kernels module, or None without numba (imported once, on first use)."""
-    if not _KERNELS:
-        try:
-            from camgeo.imaging import _undistort_kernels
-        except ImportError:
-            _undistort_kernels = None
-        _KERNELS.append(_undistort_kernels)
-    return _KERNELS[0]
+    """The compiled kernels module (imported on first use, as it compiles)."""
+    from camgeo.imaging import _undistort_kernels
+
+    return _undistort_kernels
 
 
 def _pool() -> ThreadPoolExecutor:
@@ -399,7 +394,6 @@ def _compiled_applies(camera: Camera, new_camera: Camera) -> bool:
         and isinstance(model, PinholeModel | KannalaBrandtModel)
         and np.dtype(model.dtype) == np.float64
         and np.dtype(new_model.dtype) == np.float64
-        and _kernels() is not None
     )
 
 

@@ -243,8 +243,7 @@ def _intrinsics_groups(spec: Any, models: list, num: int) -> np.ndarray:
         keys: dict = {}
         groups = np.empty(num, np.int64)
         for i, model in enumerate(models):
-            key = (_structure_key(model), np.asarray(model.params).tobytes())
-            groups[i] = keys.setdefault(key, len(keys))
+            groups[i] = keys.setdefault(model.identity_key(), len(keys))
         return groups
     if isinstance(spec, str):
         check_choice("intrinsics_groups", spec, ("shared", "per_camera"))

@@ -31,13 +31,16 @@ from typing import Any
 import numpy as np
 import scipy.sparse
 
-from camgeo._validation import as_rng, check_positive
+from camgeo._validation import as_rng, check_at_least, check_count, check_positive
 from camgeo.camera import Camera, as_camera_list
 from camgeo.epipolar.estimate import find_essential_matrix
 from camgeo.lie.se3 import Pose
 from camgeo.observations import Observations
+from camgeo.optim.losses import make_loss
 from camgeo.pose.estimate import find_camera_pose
+from camgeo.reconstruction.bundle import bundle_adjust
 from camgeo.reconstruction.model import Reconstruction
+from camgeo.triangulation import triangulate_points, triangulate_two_view
 
 __all__ = ["ReconstructionResult", "reconstruct"]
 
@@ -147,12 +150,7 @@ class _Model:
         self.order: list[int] = []  # registration order; order[0] is the world frame
         # Images whose given intrinsics are identical share them when they are refined.
         keys: dict = {}
-        self.group = np.array(
-            [
-                keys.setdefault((type(c.model), np.asarray(c.model.params).tobytes()), len(keys))
-                for c in cameras
-            ]
-        )
+        self.group = np.array([keys.setdefault(c.model.identity_key(), len(keys)) for c in cameras])
 
     def in_registered(self) -> np.ndarray:
         """Observations in registered images, (M,) bool."""
@@ -179,8 +177,6 @@ class _Model:
         observation and is tried again, up to ``rounds`` times (a robust
         triangulation for the few outliers a track carries).
         """
-        from camgeo.triangulation import triangulate_points
-
         total = 0
         candidates = np.ones(self.obs.num_points, bool)
         for _ in range(rounds + 1):
@@ -279,8 +275,6 @@ class _Model:
     def bundle(self, loss: str, refine_intrinsics: tuple[str, ...] = ()) -> Any:
         """Bundle-adjust all registered cameras (the first stays the world frame) and points,
         and the named intrinsics (shared by the images whose given intrinsics are equal)."""
-        from camgeo.reconstruction.bundle import bundle_adjust
-
         use = self.used() & self.valid[self.obs.point_idx]
         # Cameras in registration order, so that the gauge (the first camera's pose and
         # the distance to the second) is the initial pair's.
@@ -339,8 +333,6 @@ def _pair_pixels(observations: Observations, i: int, j: int):
 
 def _initial_pair(model: _Model, min_points: int, max_pairs: int, min_angle_deg: float, rng):
     """The best initial pair and its relative pose and points, or a reason."""
-    from camgeo.triangulation import triangulate_two_view
-
     counts = _shared_counts(model.obs).tocoo()
     enough = counts.data >= min_points
     rows, cols, shared = counts.row[enough], counts.col[enough], counts.data[enough]
@@ -444,6 +436,13 @@ def reconstruct(
         raise TypeError(f"observations must be Observations; got {type(observations).__name__}")
     cameras = as_camera_list("cameras", cameras, observations.num_images)
     check_positive("threshold_px", threshold_px)
+    check_at_least("min_angle_deg", min_angle_deg, 0.0)
+    check_count("min_pair_points", min_pair_points, 6)  # what the 5-point RANSAC needs
+    check_count("min_register_points", min_register_points, 4)  # what P3P RANSAC needs
+    check_count("max_initial_pairs", max_initial_pairs, 1)
+    if check_positive("growth", growth) <= 1.0:
+        raise ValueError(f"growth must be > 1; got {growth:g}")
+    make_loss(loss, threshold_px)  # refuse an unknown loss before any work
     rng = as_rng(rng)
     model = _Model(observations, cameras, float(threshold_px))
     history: list[str] = []

@@ -22,7 +22,6 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo.camera.camera import Camera
-from camgeo.camera.model import CameraModel
 from camgeo.render._kernels import CONE_MARGIN, TILE
 
 __all__ = ["PixelRays", "pixel_rays"]
@@ -182,11 +181,6 @@ def _parent_level(axes: np.ndarray, angles: np.ndarray, counts: np.ndarray):
     return parent_axes, parent_angles, parent_counts
 
 
-def _intrinsics_key(model: CameraModel, image_size: tuple[int, int]) -> tuple:
-    params = np.ascontiguousarray(_backend.to_numpy(model.params), dtype=np.float64)
-    return (type(model).__qualname__, model.param_names, params.tobytes(), image_size)
-
-
 def pixel_rays(camera: Camera | Any) -> PixelRays:
     """The unit rays of every pixel centre of ``camera`` (computed once per intrinsics).
 
@@ -225,7 +219,7 @@ def pixel_rays(camera: Camera | Any) -> PixelRays:
     """
     check_camera(camera)
     size = camera.image_size
-    key = _intrinsics_key(camera.model, size)
+    key = (camera.model.identity_key(), size)
     cached = _CACHE.get(key)
     if cached is not None:
         _CACHE.move_to_end(key)

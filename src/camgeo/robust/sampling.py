@@ -14,23 +14,19 @@ import numpy as np
 
 __all__ = ["draw_samples"]
 
-#: Shift the draws with the compiled loop (``_sampling_kernels.py``) when numba is installed;
-#: tests switch it off to compare with the vectorized reference.
+#: Shift the draws with the compiled loop (``_sampling_kernels.py``); tests switch it off
+#: to compare with the vectorized reference.
 _USE_COMPILED = True
-_KERNELS: list = []
 
 
 def _kernels():
-    """The compiled kernels module, or None without numba or when switched off."""
+    """The compiled kernels module (imported on first use, as it compiles), or None when
+    switched off."""
     if not _USE_COMPILED:
         return None
-    if not _KERNELS:
-        try:
-            from camgeo.robust import _sampling_kernels as kernels
-        except ImportError:
-            kernels = None
-        _KERNELS.append(kernels)
-    return _KERNELS[0]
+    from camgeo.robust import _sampling_kernels as kernels
+
+    return kernels
 
 
 def draw_samples(rng: np.random.Generator, num_data: int, sample_size: int, num_samples: int):

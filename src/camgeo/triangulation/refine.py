@@ -55,8 +55,7 @@ def model_groups(cameras, by_image) -> list:
         if obs.size == 0:
             continue
         model = cameras[i].model
-        key = (type(model), _backend.to_numpy(model.params).tobytes())
-        groups.setdefault(key, (model, []))[1].append(obs)
+        groups.setdefault(model.identity_key(), (model, []))[1].append(obs)
     return [(model, np.sort(np.concatenate(parts))) for model, parts in groups.values()]
 
 

@@ -12,6 +12,7 @@ adjustment, the incremental driver), ``camgeo.testing`` (synthetic scenes),
 ``camgeo.io``, ``camgeo.viz``.
 """
 
+from camgeo._compiled import get_num_threads, set_num_threads
 from camgeo.alignment import SimilarityAlignment, align_camera_centers, align_points
 from camgeo.calibration import calibrate_camera
 from camgeo.camera import Camera, CameraModel, create_camera, undistort_pixels
@@ -43,6 +44,8 @@ __all__ = [
     "align_camera_centers",
     "align_points",
     "so3",
+    "get_num_threads",
+    "set_num_threads",
     "__version__",
 ]
 

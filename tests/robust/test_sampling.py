@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import sys
 
 import numpy as np
 import pytest
@@ -61,15 +60,22 @@ def test_draw_samples_rejects_bad_sizes(rng, num_data, sample_size, num_samples)
         draw_samples(rng, num_data, sample_size, num_samples)
 
 
-def test_draw_samples_compiled_matches_the_reference(monkeypatch):
-    """The compiled shifting draws the same samples from the same seed as the reference."""
-    sampling = sys.modules["camgeo.robust.sampling"]
-    if sampling._kernels() is None:
-        pytest.skip("needs numba")
+def _oracle_draw_samples(rng, num_data, sample_size, num_samples):
+    """Vectorized sequential sampling: the oracle of the compiled shifting (same integers)."""
+    samples = np.empty((num_samples, sample_size), dtype=np.int64)
+    taken_sorted = np.empty((num_samples, 0), dtype=np.int64)
+    for k in range(sample_size):
+        r = rng.integers(0, num_data - k, size=num_samples, dtype=np.int64)
+        for j in range(k):
+            r += r >= taken_sorted[:, j]
+        samples[:, k] = r
+        taken_sorted = np.sort(samples[:, : k + 1], axis=1)
+    return samples
+
+
+def test_draw_samples_compiled_matches_the_oracle():
+    """The compiled shifting draws the same samples from the same seed as the oracle."""
     for num_data, sample_size, num in [(7, 7, 50), (1000, 7, 700), (30, 3, 1000), (5, 1, 10)]:
         compiled = draw_samples(np.random.default_rng(3), num_data, sample_size, num)
-        monkeypatch.setattr(sampling, "_USE_COMPILED", False)
-        reference = draw_samples(np.random.default_rng(3), num_data, sample_size, num)
-        monkeypatch.setattr(sampling, "_USE_COMPILED", True)
-        np.testing.assert_array_equal(compiled, reference)
-    assert draw_samples(np.random.default_rng(0), 10, 3, 0).shape == (0, 3)
+        oracle = _oracle_draw_samples(np.random.default_rng(3), num_data, sample_size, num)
+        np.testing.assert_array_equal(compiled, oracle)

@@ -3,30 +3,18 @@
 :func:`draw_samples` returns ``S`` rows of ``m`` distinct indices in
 ``[0, N)``, each row uniform over the ``m``-subsets, in ``O(S m^2)`` array
 operations and without rejection, so that a RANSAC batch of thousands of
-samples costs a few vectorized passes (no Python loop per sample). Where
-numba is installed, the shifting runs in a compiled loop on the same random
-integers (``_sampling_kernels.py``): the same samples.
+samples costs one compiled pass (``cpp/robust/sampling.cpp``) over random
+integers drawn in one NumPy call. ``tests/robust/test_sampling.py`` holds it
+to a vectorized oracle on the same integers.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from camgeo import _compiled
+
 __all__ = ["draw_samples"]
-
-#: Shift the draws with the compiled loop (``_sampling_kernels.py``); tests switch it off
-#: to compare with the vectorized reference.
-_USE_COMPILED = True
-
-
-def _kernels():
-    """The compiled kernels module (imported on first use, as it compiles), or None when
-    switched off."""
-    if not _USE_COMPILED:
-        return None
-    from camgeo.robust import _sampling_kernels as kernels
-
-    return kernels
 
 
 def draw_samples(rng: np.random.Generator, num_data: int, sample_size: int, num_samples: int):
@@ -77,20 +65,9 @@ def draw_samples(rng: np.random.Generator, num_data: int, sample_size: int, num_
         )
     if num_samples < 0:
         raise ValueError(f"num_samples must be >= 0; got {num_samples}")
-    kernels = _kernels()
-    if kernels is not None:
-        # The same integers as the loop below draws (one call, in the same order).
-        high = (num_data - np.arange(sample_size, dtype=np.int64))[:, None]
-        draws = rng.integers(0, high, size=(sample_size, num_samples), dtype=np.int64)
-        samples = np.empty((num_samples, sample_size), dtype=np.int64)
-        kernels.shift_draws(draws, samples)
-        return samples
+    # The k-th index of every sample from one integer in [0, N - k), all drawn in one call.
+    high = (num_data - np.arange(sample_size, dtype=np.int64))[:, None]
+    draws = rng.integers(0, high, size=(sample_size, num_samples), dtype=np.int64)
     samples = np.empty((num_samples, sample_size), dtype=np.int64)
-    taken_sorted = np.empty((num_samples, 0), dtype=np.int64)
-    for k in range(sample_size):
-        r = rng.integers(0, num_data - k, size=num_samples, dtype=np.int64)
-        for j in range(k):
-            r += r >= taken_sorted[:, j]
-        samples[:, k] = r
-        taken_sorted = np.sort(samples[:, : k + 1], axis=1)
+    _compiled.core("robust").shift_draws(draws, samples)
     return samples

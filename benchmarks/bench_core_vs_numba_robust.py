@@ -34,10 +34,12 @@ def bench_shift_draws(quick: bool) -> list[Row]:
             Row(
                 "shift_draws (C++ vs numba)",
                 f"{num_samples} x {sample_size} of {num_data}",
-                median_time(lambda: kernel(draws, ours), quick=quick, repeat=51),
+                median_time(lambda k=kernel, d=draws, o=ours: k(d, o), quick=quick, repeat=51),
                 "numba",
                 median_time(
-                    lambda: numba_kernels.shift_draws(draws, theirs), quick=quick, repeat=51
+                    lambda d=draws, o=theirs: numba_kernels.shift_draws(d, o),
+                    quick=quick,
+                    repeat=51,
                 ),
                 mismatch,
                 0.0,

@@ -12,16 +12,6 @@ adjustment, the incremental driver), ``camgeo.testing`` (synthetic scenes),
 ``camgeo.io``, ``camgeo.viz``.
 """
 
-from camgeo._compiled import get_num_threads, set_num_threads
-from camgeo.alignment import SimilarityAlignment, align_camera_centers, align_points
-from camgeo.calibration import calibrate_camera
-from camgeo.camera import Camera, CameraModel, create_camera, undistort_pixels
-from camgeo.frames import FrameGraph
-from camgeo.imaging import sample_image, undistort_image
-from camgeo.lie import Pose, so3
-from camgeo.observations import Observations
-from camgeo.pose import find_camera_pose
-
 __version__ = "0.1.0"
 
 __all__ = [
@@ -49,13 +39,30 @@ __all__ = [
     "__version__",
 ]
 
-# Imported on first use: these modules compile numba kernels, and importing numba
-# would double the time ``import camgeo`` takes.
+# Every main name is imported on first use (as SciPy's subpackages are): ``import camgeo``
+# loads no NumPy-heavy module, SciPy, OpenCV or compiled code until a name is asked for.
 _LAZY = {
+    "Camera": "camgeo.camera",
+    "CameraModel": "camgeo.camera",
+    "FrameGraph": "camgeo.frames",
+    "Observations": "camgeo.observations",
+    "Pose": "camgeo.lie",
     "Reconstruction": "camgeo.reconstruction",
+    "SimilarityAlignment": "camgeo.alignment",
+    "align_camera_centers": "camgeo.alignment",
+    "align_points": "camgeo.alignment",
     "bundle_adjust": "camgeo.reconstruction",
+    "calibrate_camera": "camgeo.calibration",
+    "create_camera": "camgeo.camera",
+    "find_camera_pose": "camgeo.pose",
+    "get_num_threads": "camgeo._compiled",
     "reconstruct": "camgeo.reconstruction",
+    "sample_image": "camgeo.imaging",
+    "set_num_threads": "camgeo._compiled",
+    "so3": "camgeo.lie",
     "triangulate_points": "camgeo.triangulation",
+    "undistort_image": "camgeo.imaging",
+    "undistort_pixels": "camgeo.camera",
 }
 
 
@@ -63,7 +70,9 @@ def __getattr__(name: str):
     if name in _LAZY:
         import importlib
 
-        return getattr(importlib.import_module(_LAZY[name]), name)
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
     raise AttributeError(f"module 'camgeo' has no attribute {name!r}")
 
 

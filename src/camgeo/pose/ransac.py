@@ -2,7 +2,7 @@
 
 :class:`AbsolutePoseEstimator` follows :class:`camgeo.robust.Estimator`: it
 holds N rays (unprojected through any camera model) and the world points
-they observe, solves minimal samples with the vectorized P3P, scores poses in
+they observe, solves minimal samples with the batched P3P (C++), scores poses in
 pixels through the camera's local Jacobian, and refits a pose to its inliers
 by Gauss-Newton for the local optimization. Models are ``[R | t]`` arrays
 (3, 4) of ``cam_from_world``; :meth:`AbsolutePoseEstimator.pose` turns one

@@ -1,4 +1,4 @@
-"""Absolute-pose solvers on clean data: P3P (vectorized over samples), EPnP, IPPE, DLT.
+"""Absolute-pose solvers on clean data: P3P (batched over samples, C++), EPnP, IPPE, DLT.
 Lives here: one solver per file, on unit rays (any camera model), returning ``cam_from_world``.
 Not here: the RANSAC estimator, refinement and ``find_camera_pose`` (``camgeo.pose``).
 
@@ -11,8 +11,10 @@ How to add a solver (the recipe, after PoseLib's ``solvers/``):
    correspondences; got m") and returns ``cam_from_world`` poses: a minimal
    solver vectorized over samples returns :class:`PoseSolutions` (padded,
    with ``num_solutions``) and offers a ``<name>_kernel`` for the RANSAC
-   estimators; a non-minimal one returns :class:`PnPResult` (``success``,
-   ``reason`` for degenerate data, never an exception).
+   estimators (a C++ kernel goes in ``cpp/pose/<name>.{h,cpp}``, opened the
+   same way, and is bound in ``cpp/pose/bindings.cpp``); a non-minimal one
+   returns :class:`PnPResult` (``success``, ``reason`` for degenerate data,
+   never an exception).
 2. Export it here and add its row to ``docs/solvers.md`` (correspondences,
    maximum number of solutions, assumptions, reference, measured time).
 3. Test it in ``tests/pose/test_solvers.py`` the PoseLib way (ground truth

@@ -1,6 +1,6 @@
 """Absolute pose: camgeo's solvers and RANSAC against OpenCV and PoseLib on the same inputs.
 
-- P3P throughput: camgeo's Lambda Twist, vectorized over samples, against
+- P3P throughput: camgeo's Lambda Twist, batched over samples (one C++ call), against
   ``poselib.p3p`` and ``cv2.solveP3P`` (one sample per call, in a loop, as a
   Python RANSAC would call them). Error: the median over problems of the
   smallest rotation error of a solution to the ground truth (noise-free).
@@ -56,7 +56,7 @@ def _min_rotation_error(rotation_true, candidates) -> float:
 
 
 def bench_p3p(quick: bool) -> list[Row]:
-    """P3P on S problems: camgeo vectorized vs poselib.p3p and cv2.solveP3P in a loop."""
+    """P3P on S problems: camgeo batched (C++) vs poselib.p3p and cv2.solveP3P in a loop."""
     import cv2
     import poselib
 

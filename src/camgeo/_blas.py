@@ -22,7 +22,7 @@ class SingleThreadedBlas:
     OpenBLAS's worker threads spin while other processes hold the cores:
     measured on a loaded 2-core machine, the Cholesky of 600 columns took up
     to 160 ms with two threads against 15 ms with one, and a dot product of
-    15,000 numbers 15 ms. The heavy loops are compiled (numba) and run on
+    15,000 numbers 15 ms. The heavy loops are compiled (``camgeo._core``) and run on
     one thread anyway. The previous counts are restored on exit (what
     threadpoolctl does, for these two libraries and one call).
     """

@@ -215,6 +215,59 @@ def test_render_scene_tiled_matches_the_numpy_reference(name, options, cameras, 
     assert tiled.mask.any() and not tiled.mask.all()
 
 
+@pytest.mark.parametrize("dtype", ["uint8", "uint16", "float32", "float64", "int32"])
+def test_render_mesh_texture_of_any_dtype_matches_the_numpy_reference(dtype, rng):
+    """The compiled shading reads uint8, uint16, float32 and float64 as they are (others as
+    float64) and samples them as ``sample_image`` does in the reference."""
+    camera = create_camera(fx=90.0, image_size=(64, 48))
+    high = {"uint8": 255, "uint16": 65535, "int32": 1000}.get(dtype, 1)
+    texture = (rng.uniform(0, high, (16, 12, 3))).astype(dtype)
+    mesh = plane(3.0, 2.0, segments=(2, 2), texture=texture)
+    colors = rng.uniform(0, 1, (mesh.num_vertices, 2)).astype(np.float32)
+    pose = Pose(so3.exp([0.2, -0.3, 0.1]), [0.1, 0.0, 2.0])
+    for item in (mesh, Mesh(mesh.vertices, mesh.faces, vertex_colors=colors)):
+        tiled = render_mesh(camera, item, pose)
+        brute = render_mesh(camera, item, pose, method="brute_force")
+        assert tiled.mask.sum() > 500
+        np.testing.assert_allclose(tiled.color, brute.color, rtol=0, atol=1e-12)
+
+
+def test_render_scene_is_identical_for_any_thread_count(rng):
+    """Tiles, triangle blocks and rows split over threads; each pixel is written by one."""
+    import camgeo
+
+    camera = create_camera(fx=150.0, image_size=(200, 150))
+    ball = sphere(0.8, segments=(80, 40))
+    colors = rng.uniform(0, 1, (ball.num_faces, 3))
+    many = Mesh(ball.vertices, ball.faces, face_colors=colors)
+    objects = scene_objects(rng, wide=False) + [(many, Pose(np.eye(3), [0.0, 0.0, 2.2]))]
+    assert sum(mesh.num_faces for mesh, _ in objects) > 3 * 2048  # several binning blocks
+    previous = camgeo.get_num_threads()
+    renderings = []
+    try:
+        for threads in (1, 2, 3):
+            camgeo.set_num_threads(threads)
+            renderings.append(render_scene(camera, objects, shading="headlight"))
+    finally:
+        camgeo.set_num_threads(previous)
+    for other in renderings[1:]:
+        for field in FIELDS:
+            np.testing.assert_array_equal(
+                getattr(other, field), getattr(renderings[0], field), err_msg=field
+            )
+    assert renderings[0].mask.mean() > 0.3
+
+
+def test_renderer_layout_constants_match_the_compiled_kernels():
+    from camgeo import _compiled
+    from camgeo.render import _layout
+
+    kernels = _compiled.core("render")
+    names = ("TILE", "TRI_COLUMNS", "CONE_MARGIN", "ACTIVE", "DEGENERATE", "EDGE_ON", "CULLED")
+    for name in names:
+        assert getattr(kernels, name) == getattr(_layout, name), name
+
+
 def test_render_scene_z_buffers_between_meshes_in_any_order(rng):
     camera = create_camera(fx=100.0, image_size=(96, 72))
     near = (box(0.8), Pose(so3.exp(rng.normal(size=3)), [0.2, 0.0, 3.0]))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from camgeo.render._kernels import ACTIVE, CULLED, DEGENERATE, EDGE_ON
+from camgeo.render._layout import ACTIVE, CULLED, DEGENERATE, EDGE_ON
 
 #: Pixels per block: a block costs 5 (pixels x triangles) float64 temporaries.
 _BLOCK = 256

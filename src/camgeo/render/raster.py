@@ -36,8 +36,9 @@ tree lists a few tiles per triangle, and the exact test then runs on those
 tiles only. Cones work for any lens, wide-angle distortion and fisheyes past
 90 degrees included, unlike a virtual pinhole (which cannot hold rays past
 90 degrees) or projected bounding boxes (which a distorted edge can leave).
-The kernels are compiled with numba (``_kernels.py``); ``method="brute_force"``
-runs the plain NumPy reference of the same test (``_reference.py``).
+The kernels are C++ (``cpp/render/``, ``camgeo._core.render``; the tiles split over
+``camgeo.set_num_threads`` threads, with the same result for any count);
+``method="brute_force"`` runs the plain NumPy reference of the same test (``_reference.py``).
 """
 
 from __future__ import annotations
@@ -48,12 +49,13 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import check_choice
 from camgeo.camera.camera import Camera
 from camgeo.imaging.sampling import sample_image
 from camgeo.lie.se3 import Pose
-from camgeo.render import _kernels, _reference
+from camgeo.render import _reference
+from camgeo.render._layout import CONE_COLUMNS, TRI_COLUMNS
 from camgeo.render.mesh import Mesh, color_scale, pose_arrays
 from camgeo.render.rays import PixelRays, check_camera, pixel_rays
 
@@ -61,6 +63,14 @@ __all__ = ["Rendering", "render_mesh", "render_scene", "METHODS", "SHADINGS"]
 
 METHODS = ("tiled", "brute_force")
 SHADINGS = ("none", "headlight")
+
+#: Texture dtypes the compiled shading reads as they are (others go through float64).
+_TEXTURE_DTYPES = (
+    np.dtype(np.uint8),
+    np.dtype(np.uint16),
+    np.dtype(np.float32),
+    np.dtype(np.float64),
+)
 
 #: Headlight shading: color * (AMBIENT + (1 - AMBIENT) |cos|), the angle between ray and face.
 AMBIENT = 0.25
@@ -352,8 +362,13 @@ def render_scene(
 
 def _render_tiled(rays, vertices_cam, faces, skip, cull, starts, meshes, back, headlight):
     """The compiled path: set-up, binning, tracing, then per-pixel outputs and colors."""
-    tri, cone, status = _kernels.setup_triangles(vertices_cam, faces, skip, cull)
-    offsets, candidates = _kernels.bin_triangles(
+    kernels = _compiled.core("render")
+    num_faces = faces.shape[0]
+    tri = np.empty((num_faces, TRI_COLUMNS))
+    cone = np.empty((num_faces, CONE_COLUMNS))
+    status = np.empty(num_faces, np.int8)
+    kernels.setup_triangles(vertices_cam, faces, skip, cull, tri, cone, status)
+    offsets, candidates = kernels.bin_triangles(
         cone, status, rays._nodes, rays._level_offsets, rays._level_dims, rays._tiles.shape[0]
     )
     width, height = rays.image_size
@@ -364,7 +379,7 @@ def _render_tiled(rays, vertices_cam, faces, skip, cull, starts, meshes, back, h
     weights = np.empty((height, width, 3))
     light = np.empty((height, width) if headlight else (1, 1))
     owner = np.repeat(np.arange(len(meshes), dtype=np.int64), np.diff(starts))
-    _kernels.trace_tiles(
+    kernels.trace_tiles(
         rays._tiles, offsets, candidates, tri, owner, starts, rays._grid[0], headlight, AMBIENT,
         distance, depth, mesh_id, triangle_id, weights, light,
     )  # fmt: skip
@@ -372,20 +387,23 @@ def _render_tiled(rays, vertices_cam, faces, skip, cull, starts, meshes, back, h
     for index, mesh in enumerate(meshes):
         source = mesh.color_source
         if source == "vertex":
-            _kernels.shade_vertex(
-                mesh_id, triangle_id, weights, index, mesh.faces, mesh.vertex_colors, color
-            )
+            colors = np.ascontiguousarray(mesh.vertex_colors, dtype=np.float64)
+            kernels.shade_vertex(mesh_id, triangle_id, weights, index, mesh.faces, colors, color)
         elif source == "face":
-            _kernels.shade_face(mesh_id, triangle_id, index, mesh.face_colors, color)
+            colors = np.ascontiguousarray(mesh.face_colors, dtype=np.float64)
+            kernels.shade_face(mesh_id, triangle_id, index, colors, color)
         elif source == "texture":
-            _kernels.shade_texture(
+            texture = mesh.texture
+            if texture.dtype not in _TEXTURE_DTYPES:  # exact: every such value is a float64
+                texture = np.ascontiguousarray(texture, dtype=np.float64)
+            kernels.shade_texture(
                 mesh_id,
                 triangle_id,
                 weights,
                 index,
                 mesh.faces,
                 mesh.uv,
-                mesh.texture,
+                texture,
                 mesh.texture_scale,
                 color,
             )

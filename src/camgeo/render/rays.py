@@ -22,7 +22,7 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo.camera.camera import Camera
-from camgeo.render._kernels import CONE_MARGIN, TILE
+from camgeo.render._layout import CONE_MARGIN, TILE
 
 __all__ = ["PixelRays", "pixel_rays"]
 

@@ -15,9 +15,6 @@ void shade_texture(const std::int32_t* mesh_id, const std::int32_t* triangle_id,
                    std::int64_t channels, double scale, double* out) {
   const double w_max = static_cast<double>(tex_w) - 1.0;
   const double h_max = static_cast<double>(tex_h) - 1.0;
-  auto at = [&](std::int64_t y, std::int64_t x, std::int64_t k) {
-    return static_cast<double>(texture[(y * tex_w + x) * channels + k]);
-  };
   for_each_interleaved(height, 64, [&](std::int64_t row) {
     for (std::int64_t pixel = row * width; pixel < (row + 1) * width; ++pixel) {
       if (mesh_id[pixel] != index) continue;
@@ -39,10 +36,17 @@ void shade_texture(const std::int32_t* mesh_id, const std::int32_t* triangle_id,
       const std::int64_t y1 = std::min(y0 + 1, tex_h - 1);
       const double fx = x - static_cast<double>(x0);
       const double fy = y - static_cast<double>(y0);
+      const T* t00 = texture + (y0 * tex_w + x0) * channels;
+      const T* t01 = texture + (y0 * tex_w + x1) * channels;
+      const T* t10 = texture + (y1 * tex_w + x0) * channels;
+      const T* t11 = texture + (y1 * tex_w + x1) * channels;
+      double* color = out + pixel * channels;
       for (std::int64_t k = 0; k < channels; ++k) {
-        const double top = (1.0 - fx) * at(y0, x0, k) + fx * at(y0, x1, k);
-        const double bottom = (1.0 - fx) * at(y1, x0, k) + fx * at(y1, x1, k);
-        out[pixel * channels + k] = scale * ((1.0 - fy) * top + fy * bottom);
+        const double top =
+            (1.0 - fx) * static_cast<double>(t00[k]) + fx * static_cast<double>(t01[k]);
+        const double bottom =
+            (1.0 - fx) * static_cast<double>(t10[k]) + fx * static_cast<double>(t11[k]);
+        color[k] = scale * ((1.0 - fy) * top + fy * bottom);
       }
     }
   });

@@ -6,22 +6,41 @@
 #include "render/interleaved.h"
 #include "render/tiles.h"
 
+// The hot loop is compiled for baseline x86-64 (SSE2, 2 doubles a vector) and also for
+// AVX2 and AVX-512 (4 and 8), picked at load time by the CPU it runs on (GCC's function
+// multiversioning): a portable build that uses the wide vectors where they exist. FMA
+// contraction stays off (the AVX-512 target has FMA), so every clone computes the bits of
+// the NumPy reference; unroll-and-jam stays off (GCC would jam two triangles into one
+// scalar loop instead of vectorizing over the pixels).
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define CAMGEO_RENDER_SIMD_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#define CAMGEO_RENDER_GCC_OPTIONS 1
+#else
+#define CAMGEO_RENDER_SIMD_CLONES
+#endif
+
 namespace camgeo::render {
 
 namespace {
 
 // The z-buffer of one tile over its candidates: branch-free over the 64 pixels, so the
-// compiler vectorizes the loop.
+// compiler vectorizes the loop (the triangle index is int32: GCC cannot vectorize a select
+// of int64 on a double compare with SSE2 alone).
+#ifdef CAMGEO_RENDER_GCC_OPTIONS
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off", "no-loop-unroll-and-jam")
+#endif
+CAMGEO_RENDER_SIMD_CLONES
 void nearest_hits(const double* __restrict dx, const double* __restrict dy,
                   const double* __restrict dz, const std::int64_t* candidates,
                   std::int64_t count, const double* tri, double* __restrict bt,
-                  std::int64_t* __restrict bf) {
+                  std::int32_t* __restrict bf) {
   for (std::int64_t p = 0; p < kTilePixels; ++p) {
     bt[p] = std::numeric_limits<double>::infinity();
     bf[p] = -1;
   }
   for (std::int64_t k = 0; k < count; ++k) {
-    const std::int64_t f = candidates[k];
+    const auto f = static_cast<std::int32_t>(candidates[k]);
     const double* row = tri + f * kTriColumns;
     const double n0x = row[0], n0y = row[1], n0z = row[2];
     const double n1x = row[3], n1y = row[4], n1z = row[5];
@@ -41,6 +60,9 @@ void nearest_hits(const double* __restrict dx, const double* __restrict dy,
     }
   }
 }
+#ifdef CAMGEO_RENDER_GCC_OPTIONS
+#pragma GCC pop_options
+#endif
 
 }  // namespace
 
@@ -51,7 +73,7 @@ void trace_tiles(const double* rays, std::int64_t num_tiles, const std::int64_t*
   const std::int64_t height = out.height, width = out.width;
   for_each_interleaved(num_tiles, 16, [&](std::int64_t tile) {
     alignas(64) double bt[kTilePixels];
-    alignas(64) std::int64_t bf[kTilePixels];
+    alignas(64) std::int32_t bf[kTilePixels];
     const double* dx = rays + tile * 3 * kTilePixels;
     const double* dy = dx + kTilePixels;
     const double* dz = dy + kTilePixels;

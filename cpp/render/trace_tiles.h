@@ -13,7 +13,7 @@
 //
 // Tiles split over threads; each pixel belongs to one tile, so the output does not depend
 // on the thread count. Preconditions: tri from setup_triangles, offsets/triangles from
-// bin_triangles over the same tiles; tiles_x * ceil(H / kTile) tiles; outputs C-contiguous.
+// bin_triangles over the same tiles, fewer than 2^31 triangles; tiles_x * ceil(H / kTile) tiles; outputs C-contiguous.
 #pragma once
 
 #include <cstdint>

@@ -6,15 +6,20 @@ the inputs of one 640x480 pinhole render (fx = 500 px) of a UV sphere of about 5
 and 50,000 triangles filling most of the view (textured, with vertex and face colors for
 the three shading kernels); both sides get the same inputs (the C++ set-up and binning
 outputs feed both tracers). The C++ rows run on one thread, as numba does; the last
-row of each size is the C++ tracer on ``camgeo.get_num_threads()`` threads. Error: the
+row of each size is the C++ tracer on ``camgeo.get_num_threads()`` threads. The two
+sides are timed alternately, call by call, so that on a shared machine both see the
+same load (medians of 21 calls each). Error: the
 largest absolute difference of the outputs (0 = identical to the last bit), and for
 bin_triangles the number of differing candidate entries.
 """
 
 from __future__ import annotations
 
+import gc
+import time
+
 import numpy as np
-from _harness import Row, median_time
+from _harness import Row
 
 import camgeo
 from camgeo import Pose, _compiled
@@ -29,6 +34,29 @@ def _inputs(segments):
     mesh = sphere(1.0, segments=segments, texture=texture)
     vertices_cam = np.ascontiguousarray(mesh.transformed(Pose(np.eye(3), [0.0, 0.0, 2.2])).vertices)
     return camera, mesh, vertices_cam, pixel_rays(camera)
+
+
+def _paired_medians(ours, theirs, *, quick: bool, repeat: int = 21) -> tuple[float, float]:
+    """Median times of ``ours()`` and ``theirs()``, called alternately (after two warm-ups
+    each) so that both see the same load of a shared machine; gc paused while timing."""
+    if quick:
+        repeat = 1
+    else:
+        for _ in range(2):
+            ours(), theirs()
+    times = ([], [])
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            for fn, record in ((ours, times[0]), (theirs, times[1])):
+                start = time.perf_counter()
+                fn()
+                record.append(time.perf_counter() - start)
+    finally:
+        if enabled:
+            gc.enable()
+    return tuple(sorted(record)[len(record) // 2] for record in times)
 
 
 def _max_difference(ours, theirs) -> float:
@@ -52,17 +80,9 @@ def _kernel_rows(segments, quick: bool, threads: int) -> list[Row]:
     rows = []
 
     def row(name, ours, theirs, error, unit="max abs difference", label=size):
+        ours_s, theirs_s = _paired_medians(ours, theirs, quick=quick)
         rows.append(
-            Row(
-                f"{name} (C++ vs numba)",
-                label,
-                median_time(ours, quick=quick, repeat=21),
-                "numba",
-                median_time(theirs, quick=quick, repeat=21),
-                error,
-                0.0,
-                unit,
-            )
+            Row(f"{name} (C++ vs numba)", label, ours_s, "numba", theirs_s, error, 0.0, unit)
         )
 
     camgeo.set_num_threads(1)

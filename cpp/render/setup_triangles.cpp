@@ -84,15 +84,18 @@ void setup_triangles(const double* vertices, const std::int64_t* faces, const bo
                      std::int64_t num_faces, bool cull_backfaces, double* tri, double* cone,
                      std::int8_t* status) {
   parallel_for(num_faces, 8192, [&](std::int64_t begin, std::int64_t end) {
-    std::fill(tri + begin * kTriColumns, tri + end * kTriColumns, 0.0);
-    std::fill(cone + begin * kConeColumns, cone + end * kConeColumns, 0.0);
     for (std::int64_t f = begin; f < end; ++f) {
+      double* row = tri + f * kTriColumns;
+      double* cone_row = cone + f * kConeColumns;
       if (skip[f]) {
         status[f] = kDegenerate;
-        continue;
+      } else {
+        setup_one(vertices, faces + 3 * f, cull_backfaces, row, cone_row, status + f);
       }
-      setup_one(vertices, faces + 3 * f, cull_backfaces, tri + f * kTriColumns,
-                cone + f * kConeColumns, status + f);
+      if (status[f] != kActive) {
+        std::fill(row, row + kTriColumns, 0.0);
+        std::fill(cone_row, cone_row + kConeColumns, 0.0);
+      }
     }
   });
 }

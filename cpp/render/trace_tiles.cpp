@@ -64,58 +64,72 @@ void nearest_hits(const double* __restrict dx, const double* __restrict dy,
 #pragma GCC pop_options
 #endif
 
+// Traces one tile and writes its pixels (those inside the image).
+void trace_tile(const double* rays, std::int64_t tile, const std::int64_t* offsets,
+                const std::int64_t* triangles, const double* tri, const std::int64_t* owner,
+                const std::int64_t* starts, std::int64_t tiles_x, bool headlight,
+                double ambient, const TraceOutputs& out, double* bt, std::int32_t* bf) {
+  const std::int64_t height = out.height, width = out.width;
+  const double* dx = rays + tile * 3 * kTilePixels;
+  const double* dy = dx + kTilePixels;
+  const double* dz = dy + kTilePixels;
+  nearest_hits(dx, dy, dz, triangles + offsets[tile], offsets[tile + 1] - offsets[tile],
+               tri, bt, bf);
+  const std::int64_t row0 = (tile / tiles_x) * kTile;
+  const std::int64_t col0 = (tile % tiles_x) * kTile;
+  for (std::int64_t p = 0; p < kTilePixels; ++p) {
+    const std::int64_t row = row0 + p / kTile;
+    const std::int64_t col = col0 + p % kTile;
+    if (row >= height || col >= width) continue;
+    const std::int64_t pixel = row * width + col;
+    const std::int64_t f = bf[p];
+    if (headlight) out.light[pixel] = 1.0;
+    double* w = out.weights + 3 * pixel;
+    if (f < 0) {
+      out.distance[pixel] = 0.0;
+      out.depth[pixel] = 0.0;
+      out.mesh_id[pixel] = -1;
+      out.triangle_id[pixel] = -1;
+      w[0] = 0.0, w[1] = 0.0, w[2] = 0.0;
+      continue;
+    }
+    const double x = dx[p], y = dy[p], z = dz[p];
+    const double t = bt[p];
+    out.distance[pixel] = t;
+    out.depth[pixel] = t * z;
+    const std::int64_t m = owner[f];
+    out.mesh_id[pixel] = static_cast<std::int32_t>(m);
+    out.triangle_id[pixel] = static_cast<std::int32_t>(f - starts[m]);
+    const double* r = tri + f * kTriColumns;
+    const double s0 = x * r[0] + y * r[1] + z * r[2];
+    const double s1 = x * r[3] + y * r[4] + z * r[5];
+    const double s2 = x * r[6] + y * r[7] + z * r[8];
+    double total = s0 + s1 + s2;
+    total = total > 0.0 ? total : 1.0;  // unreachable for a hit; no division by 0
+    w[0] = s0 / total, w[1] = s1 / total, w[2] = s2 / total;
+    if (headlight) {
+      const double nx = r[9], ny = r[10], nz = r[11];
+      const double cosine = (x * nx + y * ny + z * nz) / std::sqrt(nx * nx + ny * ny + nz * nz);
+      out.light[pixel] = ambient + (1.0 - ambient) * std::abs(cosine);
+    }
+  }
+}
+
 }  // namespace
 
 void trace_tiles(const double* rays, std::int64_t num_tiles, const std::int64_t* offsets,
                  const std::int64_t* triangles, const double* tri, const std::int64_t* owner,
                  const std::int64_t* starts, std::int64_t tiles_x, bool headlight,
                  double ambient, const TraceOutputs& out) {
-  const std::int64_t height = out.height, width = out.width;
-  for_each_interleaved(num_tiles, 16, [&](std::int64_t tile) {
+  // Rows of tiles go round-robin to the threads: each thread writes whole image rows, so
+  // no two threads share a cache line of the (int32) outputs.
+  const std::int64_t tiles_y = num_tiles / tiles_x;
+  for_each_interleaved(tiles_y, 2, [&](std::int64_t tile_row) {
     alignas(64) double bt[kTilePixels];
     alignas(64) std::int32_t bf[kTilePixels];
-    const double* dx = rays + tile * 3 * kTilePixels;
-    const double* dy = dx + kTilePixels;
-    const double* dz = dy + kTilePixels;
-    nearest_hits(dx, dy, dz, triangles + offsets[tile], offsets[tile + 1] - offsets[tile],
-                 tri, bt, bf);
-    const std::int64_t row0 = (tile / tiles_x) * kTile;
-    const std::int64_t col0 = (tile % tiles_x) * kTile;
-    for (std::int64_t p = 0; p < kTilePixels; ++p) {
-      const std::int64_t row = row0 + p / kTile;
-      const std::int64_t col = col0 + p % kTile;
-      if (row >= height || col >= width) continue;
-      const std::int64_t pixel = row * width + col;
-      const std::int64_t f = bf[p];
-      if (headlight) out.light[pixel] = 1.0;
-      double* w = out.weights + 3 * pixel;
-      if (f < 0) {
-        out.distance[pixel] = 0.0;
-        out.depth[pixel] = 0.0;
-        out.mesh_id[pixel] = -1;
-        out.triangle_id[pixel] = -1;
-        w[0] = 0.0, w[1] = 0.0, w[2] = 0.0;
-        continue;
-      }
-      const double x = dx[p], y = dy[p], z = dz[p];
-      const double t = bt[p];
-      out.distance[pixel] = t;
-      out.depth[pixel] = t * z;
-      const std::int64_t m = owner[f];
-      out.mesh_id[pixel] = static_cast<std::int32_t>(m);
-      out.triangle_id[pixel] = static_cast<std::int32_t>(f - starts[m]);
-      const double* r = tri + f * kTriColumns;
-      const double s0 = x * r[0] + y * r[1] + z * r[2];
-      const double s1 = x * r[3] + y * r[4] + z * r[5];
-      const double s2 = x * r[6] + y * r[7] + z * r[8];
-      double total = s0 + s1 + s2;
-      total = total > 0.0 ? total : 1.0;  // unreachable for a hit; no division by 0
-      w[0] = s0 / total, w[1] = s1 / total, w[2] = s2 / total;
-      if (headlight) {
-        const double nx = r[9], ny = r[10], nz = r[11];
-        const double cosine = (x * nx + y * ny + z * nz) / std::sqrt(nx * nx + ny * ny + nz * nz);
-        out.light[pixel] = ambient + (1.0 - ambient) * std::abs(cosine);
-      }
+    for (std::int64_t tile = tile_row * tiles_x; tile < (tile_row + 1) * tiles_x; ++tile) {
+      trace_tile(rays, tile, offsets, triangles, tri, owner, starts, tiles_x, headlight,
+                 ambient, out, bt, bf);
     }
   });
 }

@@ -11,9 +11,10 @@
 // s_i / (s0 + s1 + s2) (0 where no hit), and with headlight, light (H, W) =
 // ambient + (1 - ambient) |cos| of the angle between ray and triangle (1 where no hit).
 //
-// Tiles split over threads; each pixel belongs to one tile, so the output does not depend
-// on the thread count. Preconditions: tri from setup_triangles, offsets/triangles from
-// bin_triangles over the same tiles, fewer than 2^31 triangles; tiles_x * ceil(H / kTile) tiles; outputs C-contiguous.
+// Rows of tiles split over threads; each pixel belongs to one tile, so the output does not
+// depend on the thread count. Preconditions: tri from setup_triangles, offsets/triangles
+// from bin_triangles over the same tiles, fewer than 2^31 triangles; tiles_x * ceil(H /
+// kTile) tiles; outputs C-contiguous.
 #pragma once
 
 #include <cstdint>

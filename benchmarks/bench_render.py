@@ -5,9 +5,10 @@ a 1024 x 512 texture) filling most of the view, rendered at 640x480 and
 1920x1080 through a pinhole camera and through a Kannala-Brandt fisheye
 (the lens of ``example_fisheye_lens``, 129 degrees from the axis at the
 sides of the 640x480 image). camgeo's time is one ``render_mesh`` call on
-one core (the kernels are single-threaded), colors, depth, distance, ids and
-barycentric weights included; the pixel rays are computed once per camera
-beforehand (``pixel_rays``, cached), as a moving camera reuses them.
+``camgeo.get_num_threads()`` threads (the C++ kernels split the image's tiles),
+colors, depth, distance, ids and barycentric weights included; the pixel rays
+are computed once per camera beforehand (``pixel_rays``, cached), as a moving
+camera reuses them.
 
 The reference is trimesh's ray-mesh intersector (``trimesh.ray.ray_triangle``,
 the default without Embree; it needs rtree) on the same rays: the camera

@@ -1,6 +1,6 @@
 """The renderer's NumPy reference: every triangle against every pixel ray, no binning.
 
-The same formulas as the compiled kernels (``_kernels.py``), written as
+The same formulas as the C++ kernels (``cpp/render/``), written as
 plain element-wise NumPy in the same order of operations, so the two agree
 to the last bit: the edge normals ``n0 = v1 x v2``, ``n1 = v2 x v0``,
 ``n2 = v0 x v1`` and ``n = (v1 - v0) x (v2 - v0)`` times ``sign(D)``, the test
@@ -27,7 +27,7 @@ def _cross(a, b):
 
 
 def setup(vertices_cam, faces, skip, cull_backfaces):
-    """Signed normals (F, 4, 3), |D| (F,) and status (F,), as ``_kernels.setup_triangles``."""
+    """Signed normals (F, 4, 3), |D| (F,) and status (F,), as ``setup_triangles`` (C++)."""
     v0, v1, v2 = vertices_cam[faces[:, 0]], vertices_cam[faces[:, 1]], vertices_cam[faces[:, 2]]
     n0, n1, n2 = _cross(v1, v2), _cross(v2, v0), _cross(v0, v1)
     n = _cross(v1 - v0, v2 - v0)

@@ -168,7 +168,18 @@ def machine() -> dict[str, object]:
     }
 
 
-def results_page(rows: list, seconds: float) -> str:
+#: What follows this line in RESULTS.md is kept by a full run: measurements that cannot be
+#: rerun (the numba kernels the compiled core replaced), recorded once, with their date.
+RECORDED_MARKER = "<!-- recorded once: run.py keeps everything below this line -->"
+
+
+def recorded_section(page: str) -> str:
+    """The part of an earlier RESULTS.md from ``RECORDED_MARKER`` on ("" without one)."""
+    position = page.find(RECORDED_MARKER)
+    return "" if position < 0 else page[position:]
+
+
+def results_page(rows: list, seconds: float, recorded: str = "") -> str:
     about = machine()
     lines = [
         "# Benchmark results",
@@ -193,6 +204,8 @@ def results_page(rows: list, seconds: float) -> str:
         f"Run on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} in {seconds:.0f} s.",
         "",
     ]
+    if recorded:
+        lines += [recorded.rstrip("\n"), ""]
     return "\n".join(lines)
 
 
@@ -297,7 +310,8 @@ def main(argv: list[str] | None = None) -> int:
         print("--only runs a subset: RESULTS.md not written (run them all to update it)")
     else:
         results = folder / "RESULTS.md"
-        write_text_atomic(results, results_page([row for _, row in rows], seconds))
+        recorded = recorded_section(results.read_text(encoding="utf-8")) if results.exists() else ""
+        write_text_atomic(results, results_page([row for _, row in rows], seconds, recorded))
         print(f"wrote {results}")
     return 0
 

@@ -75,6 +75,16 @@ def test_run_full_writes_results_with_machine_and_versions(folder):
     assert [p.name for p in folder.iterdir() if p.name.endswith(".tmp")] == []
 
 
+def test_run_full_keeps_the_recorded_section(folder):
+    recorded = "<!-- recorded once: run.py keeps everything below this line -->\n\n## Kept\n\nx\n"
+    (folder / "RESULTS.md").write_text("old table\n\n" + recorded)
+    done = _run(folder)
+    assert done.returncode == 0, done.stderr
+    page = (folder / "RESULTS.md").read_text()
+    assert "old table" not in page and "| sum " in page
+    assert page.endswith(recorded)
+
+
 def test_run_only_filters_and_json_writes_the_rows(folder, tmp_path_factory):
     out = tmp_path_factory.mktemp("out") / "rows.json"
     done = _run(folder, "--quick", "--only", "no_accuracy", "--json", str(out))

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import check_choice, check_open_interval, check_positive
 from camgeo.camera.camera import as_camera_list
 from camgeo.observations import Observations
@@ -236,21 +236,20 @@ def triangulate_points(
     rotations, translations, focal = _camera_arrays(camera_list)
     centres = -np.einsum("cji,cj->ci", rotations, translations)  # -R^T t
 
-    from camgeo.triangulation import _kernels
-
+    kernels = _compiled.core("triangulation")
     point_idx, image_idx, pixels = (
         observations.point_idx,
         observations.image_idx,
         observations.pixels,
     )
     num_points = observations.num_points
-    image_order, image_offsets = _kernels.group_by_index(image_idx, len(camera_list))
+    image_order, image_offsets = kernels.group_by_index(image_idx, len(camera_list))
     rays, usable = _unproject(camera_list, pixels, image_order, image_offsets)
-    order, offsets = _kernels.group_by_index(point_idx, num_points)
-    code = {"linear": _kernels.METHOD_LINEAR, "midpoint": _kernels.METHOD_MIDPOINT}.get(
-        method, _kernels.METHOD_OPTIMAL
+    order, offsets = kernels.group_by_index(point_idx, num_points)
+    code = {"linear": kernels.METHOD_LINEAR, "midpoint": kernels.METHOD_MIDPOINT}.get(
+        method, kernels.METHOD_OPTIMAL
     )
-    points, status = _kernels.triangulate(
+    points, status = kernels.triangulate(
         rays, usable, image_idx, order, offsets, rotations, centres, focal, code
     )
     num_views = np.bincount(point_idx[usable], minlength=num_points).astype(np.int64)
@@ -269,8 +268,8 @@ def triangulate_points(
     evaluated, residuals, projected, d_cam, points_cam = evaluate_points(
         views, points, located, jacobians=sigma is not None
     )
-    squared, front = _kernels.observation_checks(evaluated, residuals, projected, rays, points_cam)
-    rms, worst, in_front, angle = _kernels.reduce_per_point(
+    squared, front = kernels.observation_checks(evaluated, residuals, projected, rays, points_cam)
+    rms, worst, in_front, angle = kernels.reduce_per_point(
         order, offsets, evaluated, image_idx, squared, front, points, centres
     )
     status = status.copy()

@@ -7,14 +7,14 @@ Levenberg-Marquardt with one damping per point, the residuals and Jacobians
 of every point at once through each camera's
 ``model.project_with_jacobians`` (one call per distinct camera model and iteration,
 never a loop over points), then the 3 x 3 normal equations accumulated, solved and
-the steps accepted or refused per point in compiled passes (``_kernels``).
+the steps accepted or refused per point in compiled passes (``cpp/triangulation/``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 
 __all__ = [
     "Views",
@@ -68,8 +68,7 @@ def evaluate_points(views: Views, points: np.ndarray, selected: np.ndarray, *, j
     mask, the derivative of each pixel with respect to its camera-frame
     point, the point in the camera frame.
     """
-    from camgeo.triangulation import _kernels
-
+    kernels = _compiled.core("triangulation")
     size = len(views.point_idx)
     evaluated = np.zeros(size, dtype=bool)
     residuals = np.empty((size, 2))
@@ -83,7 +82,7 @@ def evaluate_points(views: Views, points: np.ndarray, selected: np.ndarray, *, j
         if obs.size == 0:
             continue
         at = contiguous(obs)
-        cam = _kernels.to_cameras(
+        cam = kernels.to_cameras(
             points, views.point_idx, views.image_idx, obs, views.rotations, views.translations
         )
         if jacobians:
@@ -102,9 +101,8 @@ def normal_equations(views: Views, evaluated, residuals, valid, d_cam, num_point
     """Per point: ``J^T J`` (P, 3, 3), ``J^T r`` (P, 3) and the cost ``sum |r|^2`` (P,)
     over the ``evaluated`` observations (inf for a point with an observation its camera
     cannot project)."""
-    from camgeo.triangulation import _kernels
-
-    return _kernels.normal_equations(
+    kernels = _compiled.core("triangulation")
+    return kernels.normal_equations(
         views.point_idx, evaluated, views.image_idx, residuals, valid, d_cam, views.rotations,
         num_points,
     )  # fmt: skip
@@ -125,8 +123,7 @@ def refine_points(views: Views, points: np.ndarray, active: np.ndarray, max_iter
     its distance from the origin, its cost decrease (or the decrease its step
     predicts) below 1e-12 of its cost, or its damping grows past 1e10.
     """
-    from camgeo.triangulation import _kernels
-
+    kernels = _compiled.core("triangulation")
     num_points = len(points)
     points = points.copy()
     active = active.copy()
@@ -138,12 +135,12 @@ def refine_points(views: Views, points: np.ndarray, active: np.ndarray, max_iter
     while iterations < max_iterations and active.any():
         iterations += 1
         idx = np.flatnonzero(active)
-        step, predicted = _kernels.damped_steps(hessian, gradient, damping, idx)
+        step, predicted = kernels.damped_steps(hessian, gradient, damping, idx)
         trial = points.copy()
         trial[idx] += step
         evaluation = evaluate_points(views, trial, active, jacobians=True)
         new_h, new_g, new_cost = normal_equations(views, *evaluation[:4], num_points)
-        _kernels.accept_steps(
+        kernels.accept_steps(
             idx, step, predicted, points, hessian, gradient, cost, new_h, new_g, new_cost,
             damping, active, _STEP_TOL, _COST_TOL, _LAMBDA_MAX,
         )  # fmt: skip

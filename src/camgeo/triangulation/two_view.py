@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays, check_choice
 from camgeo.lie.se3 import Pose
 
@@ -96,8 +96,7 @@ def triangulate_rays(y1, y2, rotation, translation, method="linear"):
     The points come from the compiled kernel of :func:`~camgeo.triangulation.triangulate_points`
     (camera 1 as the world, camera 2 at ``cam2_from_cam1``).
     """
-    from camgeo.triangulation import _kernels
-
+    kernels = _compiled.core("triangulation")
     y1, y2 = np.ascontiguousarray(y1, np.float64), np.ascontiguousarray(y2, np.float64)
     rotation = np.ascontiguousarray(rotation, np.float64)
     translation = np.ascontiguousarray(translation, np.float64)
@@ -108,11 +107,11 @@ def triangulate_rays(y1, y2, rotation, translation, method="linear"):
     image_idx = np.repeat(np.array([0, 1], dtype=np.int64), n)
     order = np.stack([np.arange(n), np.arange(n, 2 * n)], axis=1).reshape(-1)
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
-    code = _kernels.METHOD_MIDPOINT if method == "midpoint" else _kernels.METHOD_LINEAR
-    points, _ = _kernels.triangulate(
+    code = kernels.METHOD_MIDPOINT if method == "midpoint" else kernels.METHOD_LINEAR
+    points, _ = kernels.triangulate(
         rays, np.ones(2 * n, dtype=bool), image_idx, order, offsets, rotations, centres,
         np.ones((2, 2)), code,
     )  # fmt: skip
-    valid = _kernels.two_view_valid(points, y1, y2, rotation, translation, _PARALLEL_SIN)
+    valid = kernels.two_view_valid(points, y1, y2, rotation, translation, _PARALLEL_SIN)
     points[~valid] = 0.0
     return points, valid

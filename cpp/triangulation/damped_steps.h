@@ -6,7 +6,7 @@
 // predicted[q] = -g.s - s^T H s / 2. Preconditions: H_p symmetric (only its upper
 // triangle is read for the solve).
 // Shapes (row-major): hessian (P, 3, 3), gradient (P, 3), damping (P,), idx (K,);
-// outputs steps (K, 3), predicted (K,). Splits over points.
+// outputs steps (K, 3), predicted (K,).
 #pragma once
 
 #include <cstdint>

@@ -4,7 +4,7 @@
 // X_cam2 = R X + t: valid = finite X, |y1 x R^T y2| > parallel_sin |y1| |y2|, and the
 // depths along the rays y1 . X > 0 and y2 . (R X + t) > 0.
 // Shapes (row-major): points, y1, y2 (N, 3), rotation (3, 3), translation (3,);
-// valid (N,). Splits over points.
+// valid (N,).
 #pragma once
 
 #include <cstdint>

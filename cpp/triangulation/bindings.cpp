@@ -1,9 +1,10 @@
 // Bindings of the triangulation room (camgeo._core.triangulation).
 //
-// Each function mirrors the numba kernel it replaced (same name, arguments and
-// results); the bindings allocate the outputs (new NumPy arrays, returned without a
-// copy) and release the GIL around the kernel. accept_steps updates its arrays in
-// place (they must be C-contiguous of the right dtype: no silent copy).
+// Each function keeps the name, arguments and results of the numba kernel it
+// replaced (camgeo.triangulation._kernels, until the port). The bindings allocate the
+// outputs (new NumPy arrays, returned without a copy) and release the GIL around the
+// kernel. accept_steps updates its arrays in place (they must be C-contiguous of the
+// right dtype: no silent copy).
 #include <cstddef>
 #include <cstdint>
 

@@ -1,7 +1,7 @@
 #include "triangulation/damped_steps.h"
 
 // GCC's SLP vectorizer packs this 3 x 3 solve into SSE2 pairs with shuffles and spills,
-// 10-15% slower than scalar code (measured against the numba kernel); the arithmetic is
+// 10-15% slower than scalar code (measured against the numba kernel it replaced); the arithmetic is
 // the same either way.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC optimize("no-tree-slp-vectorize")

@@ -23,7 +23,8 @@
 //
 // Status per point: 0 ok, 1 too few views (< 2 usable), 2 degenerate (zero baseline,
 // parallel rays: det(A) <= 1e-24 (trace(A)/3)^3, or a non-finite result). Points not ok
-// are NaN. The same arithmetic, in the same order, as the numba kernel it replaces.
+// are NaN. The arithmetic, in its order, of the numba kernel it replaced (which it
+// matched to the last bit).
 //
 // Shapes (row-major): rays_cam (M, 3), usable (M,), image_idx (M,), order (M,),
 // offsets (P + 1,), rotations (C, 3, 3) cam_from_world, centres (C, 3) world,

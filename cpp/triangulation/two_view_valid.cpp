@@ -8,8 +8,8 @@ void two_view_valid(const double* points, const double* y1, const double* y2, st
                     const double* rotation, const double* translation, double parallel_sin,
                     bool* valid) {
   const double* r = rotation;
-  // Branch-free per point (the same comparisons as the numba kernel's early exits, on
-  // the same values): a NaN point fails isfinite, which makes the point invalid.
+  // Branch-free per point: the comparisons of the numba kernel's early exits, on the
+  // same values; a NaN point fails isfinite, which makes the point invalid.
   for (std::int64_t p = 0; p < n; ++p) {
     const double x0 = points[3 * p], x1 = points[3 * p + 1], x2 = points[3 * p + 2];
     const double a0 = y1[3 * p], a1 = y1[3 * p + 1], a2 = y1[3 * p + 2];

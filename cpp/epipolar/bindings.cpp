@@ -1,8 +1,143 @@
-// Bindings of the epipolar room (camgeo._core.epipolar).
+// Bindings of the epipolar room (camgeo._core.epipolar): the two-view minimal solvers,
+// scores and refits of camgeo.epipolar.estimators. Shapes as the docstrings say, arrays
+// C-contiguous float64 / int64 / bool, checked by the Python side.
 #include "common/ndarray.h"
+#include "epipolar/refine_essential.h"
+#include "epipolar/refit.h"
+#include "epipolar/scoring.h"
 
 namespace camgeo {
 
-void bind_epipolar(nb::module_& m) { (void)m; }
+namespace {
+
+using namespace camgeo::epipolar;
+
+std::int64_t len(const CI64& a) { return static_cast<std::int64_t>(a.shape(0)); }
+
+PairSet pairs(const CF64& data1, const CF64& data2, const CI64& indices,
+              const bool* usable = nullptr, double scale = 1.0) {
+  return {data1.data(), data2.data(), usable, scale, indices.data(), len(indices)};
+}
+
+using ScoreKernel = void (*)(const double*, std::int64_t, const PairSet&, double, double,
+                             std::int64_t*, double*);
+using ErrorKernel = void (*)(const double*, std::int64_t, const PairSet&, double*);
+
+void bind_pixel_score(nb::module_& m, const char* name, ScoreKernel kernel, const char* doc) {
+  m.def(
+      name,
+      [kernel](CF64 models, CF64 pixels1, CF64 pixels2, CI64 indices, double t2, double bound,
+               I64 counts, F64 costs) {
+        const PairSet p = pairs(pixels1, pixels2, indices);
+        const std::int64_t num_models = static_cast<std::int64_t>(models.shape(0));
+        nb::gil_scoped_release release;
+        kernel(models.data(), num_models, p, t2, bound, counts.data(), costs.data());
+      },
+      nb::arg("models"), nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("indices"),
+      nb::arg("t2"), nb::arg("bound"), nb::arg("counts"), nb::arg("costs"), doc);
+}
+
+void bind_pixel_errors(nb::module_& m, const char* name, ErrorKernel kernel, const char* doc) {
+  m.def(
+      name,
+      [kernel](CF64 models, CF64 pixels1, CF64 pixels2, CI64 indices, F64 out) {
+        const PairSet p = pairs(pixels1, pixels2, indices);
+        const std::int64_t num_models = static_cast<std::int64_t>(models.shape(0));
+        nb::gil_scoped_release release;
+        kernel(models.data(), num_models, p, out.data());
+      },
+      nb::arg("models"), nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("indices"),
+      nb::arg("out"), doc);
+}
+
+}  // namespace
+
+void bind_epipolar(nb::module_& m) {
+  bind_pixel_score(m, "sampson_score", sampson_score,
+                   "Inlier counts (M,) and MSAC costs (M,) of fundamentals models (M, 3, 3)\n"
+                   "on the pairs indices (n,) of pixels (N, 2): squared Sampson distances;\n"
+                   "a finite bound stops each of fewer than 8 models where its cost reaches it.");
+  bind_pixel_score(m, "transfer_score", transfer_score,
+                   "Inlier counts (M,) and MSAC costs (M,) of homographies (M, 3, 3) on the\n"
+                   "pairs indices (n,): squared transfer errors in image 2; bound as sampson_score.");
+  bind_pixel_errors(m, "sampson_errors", sampson_errors,
+                    "Squared Sampson distances out (M, n) of fundamentals (M, 3, 3) on indices (n,).");
+  bind_pixel_errors(m, "transfer_errors", transfer_errors,
+                    "Squared transfer errors out (M, n) of homographies (M, 3, 3) on indices (n,).");
+  m.def(
+      "ray_sampson_score",
+      [](CF64 models, CF64 rays1, CF64 rays2, CBool usable, double scale, CI64 indices,
+         double t2, double bound, I64 counts, F64 costs) {
+        const PairSet p = pairs(rays1, rays2, indices, usable.data(), scale);
+        const std::int64_t num_models = static_cast<std::int64_t>(models.shape(0));
+        nb::gil_scoped_release release;
+        ray_sampson_score(models.data(), num_models, p, t2, bound, counts.data(), costs.data());
+      },
+      nb::arg("models"), nb::arg("rays1"), nb::arg("rays2"), nb::arg("usable"), nb::arg("scale"),
+      nb::arg("indices"), nb::arg("t2"), nb::arg("bound"), nb::arg("counts"), nb::arg("costs"),
+      "Inlier counts (M,) and MSAC costs (M,) of essentials (M, 3, 3) on the pairs indices (n,)\n"
+      "of rays (N, 3): ray Sampson errors times scale; usable (N,) False is an outlier.");
+  m.def(
+      "ray_sampson_errors",
+      [](CF64 models, CF64 rays1, CF64 rays2, CBool usable, double scale, CI64 indices,
+         F64 out) {
+        const PairSet p = pairs(rays1, rays2, indices, usable.data(), scale);
+        const std::int64_t num_models = static_cast<std::int64_t>(models.shape(0));
+        nb::gil_scoped_release release;
+        ray_sampson_errors(models.data(), num_models, p, out.data());
+      },
+      nb::arg("models"), nb::arg("rays1"), nb::arg("rays2"), nb::arg("usable"), nb::arg("scale"),
+      nb::arg("indices"), nb::arg("out"),
+      "Ray Sampson errors out (M, n) (times scale) of essentials (M, 3, 3) on indices (n,).");
+
+  m.def(
+      "fundamental_refit",
+      [](CF64 pixels1, CF64 pixels2, CI64 indices, double rtol, F64 out) {
+        nb::gil_scoped_release release;
+        return fundamental_refit(pixels1.data(), pixels2.data(), indices.data(), len(indices),
+                                 rtol, out.data());
+      },
+      nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("indices"), nb::arg("rtol"),
+      nb::arg("out"),
+      "Normalized 8-point fit out (3, 3) of the pairs indices (n >= 8) of pixels (N, 2);\n"
+      "False when degenerate (second singular value below rtol of the largest).");
+  m.def(
+      "homography_refit",
+      [](CF64 pixels1, CF64 pixels2, CI64 indices, F64 out) {
+        nb::gil_scoped_release release;
+        return homography_refit(pixels1.data(), pixels2.data(), indices.data(), len(indices),
+                                out.data());
+      },
+      nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("indices"), nb::arg("out"),
+      "Normalized DLT out (3, 3) of the pairs indices (n >= 4) of pixels (N, 2); validity.");
+  m.def(
+      "refine_essential_lm",
+      [](F64 u, F64 v, CF64 rays1, CF64 rays2, CF64 sqrt_weights, CF64 rot_steps,
+         std::int64_t iterations, double step, double damping, F64 out) {
+        const std::int64_t n = static_cast<std::int64_t>(rays1.shape(0));
+        nb::gil_scoped_release release;
+        refine_essential_lm(u.data(), v.data(), rays1.data(), rays2.data(), n,
+                            sqrt_weights.data(), rot_steps.data(), iterations, step, damping,
+                            out.data());
+      },
+      nb::arg("u"), nb::arg("v"), nb::arg("rays1"), nb::arg("rays2"), nb::arg("sqrt_weights"),
+      nb::arg("rot_steps"), nb::arg("iterations"), nb::arg("step"), nb::arg("damping"),
+      nb::arg("out"),
+      "Levenberg-Marquardt of E = u diag(1, 1, 0) v^T / sqrt(2) (u, v (3, 3), updated) on the\n"
+      "signed Sampson errors of rays (N, 3) weighted by sqrt_weights (N,); rot_steps\n"
+      "(6, 2, 3, 3). Writes E (3, 3) to out.");
+
+  m.def(
+      "symmetric_eigh",
+      [](CF64 a, F64 values, F64 vectors) {
+        const int n = static_cast<int>(a.shape(0));
+        if (n > 9) return false;
+        symmetric_eigh(a.data(), n, values.data(), vectors.data());
+        return true;
+      },
+      nb::arg("a"), nb::arg("values"), nb::arg("vectors"),
+      "numpy.linalg.eigh of a symmetric a (n, n), n <= 9, by cyclic Jacobi: values (n,)\n"
+      "ascending, vectors (n, n) by columns; False for n > 9. For tests.");
+}
 
 }  // namespace camgeo

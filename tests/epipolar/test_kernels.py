@@ -1,4 +1,4 @@
-"""The compiled two-view kernels (numba) against their vectorized references."""
+"""The compiled two-view kernels (C++, ``camgeo._core.epipolar``) against their references."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from camgeo import _compiled
 from camgeo.epipolar import find_essential_matrix, find_fundamental_matrix, find_homography
 from camgeo.epipolar.estimators import (
     EssentialEstimator,
@@ -18,23 +19,16 @@ from camgeo.epipolar.estimators import (
 from camgeo.epipolar.solvers.fundamental_7pt import _solve as solve_7pt_reference
 from camgeo.homogeneous import homography_dlt
 
-estimators_module = sys.modules["camgeo.epipolar.estimators"]
 relpose_module = sys.modules["camgeo.epipolar.solvers.relpose_5pt"]
-kernels = pytest.importorskip("camgeo.epipolar.solvers._kernels")
+kernels = _compiled.core("epipolar")
+numba_kernels = pytest.importorskip("camgeo.epipolar.solvers._kernels")
+MIX = np.ascontiguousarray(relpose_module._MIX)
 
 
 @pytest.fixture
-def reference(monkeypatch):
-    """Switch the estimators to the vectorized reference inside ``with reference():``."""
-
-    class Switch:
-        def __enter__(self):
-            monkeypatch.setattr(estimators_module, "_USE_COMPILED", False)
-
-        def __exit__(self, *exc):
-            monkeypatch.setattr(estimators_module, "_USE_COMPILED", True)
-
-    return Switch
+def reference():
+    """The estimators take the vectorized reference inside ``with reference():``."""
+    return _compiled.references
 
 
 def _same_solutions(models, counts, reference_models, reference_counts, atol):
@@ -58,7 +52,7 @@ def test_seven_point_kernel_matches_the_reference(rng):
     eye = np.eye(3)
     models, counts = np.empty((s, 3, 3, 3)), np.empty(s, dtype=np.int64)
     samples = np.arange(7 * s).reshape(s, 7)
-    kernels.fundamental_7pt_batch(p1.reshape(-1, 2), p2.reshape(-1, 2), samples, eye, eye,
+    numba_kernels.fundamental_7pt_batch(p1.reshape(-1, 2), p2.reshape(-1, 2), samples, eye, eye,
                                   models, counts)  # fmt: skip
     reference_models, reference_counts = solve_7pt_reference(p1, p2)
     assert not counts[:5].any()
@@ -79,7 +73,7 @@ def test_four_point_kernel_matches_homography_dlt(rng):
     src[:5, 2] = 0.5 * (src[:5, 0] + src[:5, 1])  # three collinear points
     dst[5:10, 3] = dst[5:10, 0]  # a repeated point
     h, valid = np.empty((s, 3, 3)), np.empty(s, dtype=bool)
-    kernels.homography_4pt_batch(src, dst, h, valid)
+    numba_kernels.homography_4pt_batch(src, dst, h, valid)
     reference, reference_valid = homography_dlt(src, dst, check_finite=False)
     np.testing.assert_array_equal(valid, reference_valid)
     assert not valid[:10].any() and valid[10:].mean() > 0.99
@@ -206,7 +200,7 @@ def test_five_point_kernel_matches_the_reference(rng):
     rays1[:3, 4] = rays1[:3, 3]  # a repeated ray pair: degenerate for both
     rays2[:3, 4] = rays2[:3, 3]
     models, counts = np.empty((s, 10, 3, 3)), np.empty(s, dtype=np.int64)
-    kernels.relpose_5pt_batch(rays1, rays2, relpose_module._MIX, models, counts)
+    numba_kernels.relpose_5pt_batch(rays1, rays2, MIX, models, counts)
     reference_models, reference_counts = relpose_module._solve(rays1, rays2)
     np.testing.assert_array_equal(counts, reference_counts)
     assert not counts[:3].any() and counts.sum() > 3 * s
@@ -227,7 +221,7 @@ def test_five_point_kernel_matches_the_reference(rng):
     assert np.quantile(np.maximum(epipolar, cubic)[valid], 0.99) < 1e-8
     # Pure translation (a skew-symmetric E) is not a special case.
     points = np.random.default_rng(0).uniform(-1, 1, (1, 5, 3)) + [0, 0, 5]
-    kernels.relpose_5pt_batch(points, points + [1.0, 0, 0], relpose_module._MIX, models[:1],
+    numba_kernels.relpose_5pt_batch(points, points + [1.0, 0, 0], MIX, models[:1],
                               counts[:1])  # fmt: skip
     truth = np.array([[0, 0, 0], [0, 0, -1], [0, 1, 0]]) / np.sqrt(2)
     assert min(min(np.abs(e - truth).max(), np.abs(e + truth).max())
@@ -242,7 +236,7 @@ def test_real_roots_of_polynomials(rng):
         quadratic = np.array([1.0 + rng.random(), 0.3, 1.0])  # no real root
         poly = np.polynomial.polynomial.polymul(poly, quadratic) * rng.uniform(0.1, 10)
         roots = np.empty(10)
-        count = kernels.real_roots(np.ascontiguousarray(poly), roots)
+        count = numba_kernels.real_roots(np.ascontiguousarray(poly), roots)
         close = np.min(np.abs(np.diff(known))) if len(known) > 1 else 1.0
         if close < 1e-2:
             continue
@@ -250,7 +244,7 @@ def test_real_roots_of_polynomials(rng):
         np.testing.assert_allclose(roots[:count], known, rtol=0, atol=1e-6)
     # A vanishing leading coefficient drops the root at infinity.
     roots = np.empty(10)
-    assert kernels.real_roots(np.array([-2.0, 1.0, 0.0]), roots) == 1 and roots[0] == 2.0
+    assert numba_kernels.real_roots(np.array([-2.0, 1.0, 0.0]), roots) == 1 and roots[0] == 2.0
 
 
 def test_compiled_levenberg_marquardt_matches_the_reference(rng, two_view, reference):

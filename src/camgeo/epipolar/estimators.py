@@ -16,18 +16,18 @@ probability for the engine's test against chance.
   DLT on 4-point samples; the squared transfer error in image 2.
 
 Each also has the engine's optional ``score`` (inlier counts and MSAC costs
-without the models x points array). Where numba is installed, float64 data
-is served by the compiled kernels of :mod:`camgeo.epipolar.solvers._kernels`
-(the 5-, 7- and 4-point solvers, the scores and errors, the least-squares
-refits); the vectorized code
-above stays the reference, and ``_USE_COMPILED = False`` runs it (the tests
-compare the two).
+without the models x points array). The estimators run on the compiled
+kernels of ``camgeo._core.epipolar`` (C++, ``cpp/epipolar/``: the 5-, 7- and
+4-point solvers, the scores and errors, the least-squares refits, the
+Levenberg-Marquardt loop); the vectorized code above stays the reference, and
+``with camgeo._compiled.references():`` runs it (the tests compare the two).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from camgeo import _compiled
 from camgeo.epipolar.metrics import ray_sampson_squared
 from camgeo.epipolar.solvers.fundamental_7pt import _solve as _solve_7pt
 from camgeo.epipolar.solvers.fundamental_8pt import (
@@ -42,19 +42,28 @@ from camgeo.homogeneous import homography_dlt
 
 __all__ = ["FundamentalEstimator", "EssentialEstimator", "HomographyEstimator", "essential_8pt"]
 
-#: Serve the estimators with the compiled kernels (``solvers/_kernels.py``); tests switch
-#: it off to compare with the vectorized reference.
-_USE_COMPILED = True
+# The null-space mix of the 5-point solver, as the kernel takes it (C-contiguous).
+_MIX_5PT = np.ascontiguousarray(MIX_5PT, dtype=np.float64)
 
 
 def _kernels():
-    """The compiled kernels module (imported on first use, as it compiles), or None when
-    switched off."""
-    if not _USE_COMPILED:
-        return None
+    """The compiled kernels (``camgeo._core.epipolar``), or None inside
+    ``with camgeo._compiled.references():`` (the vectorized reference)."""
+    return _compiled.fast_path("epipolar")
+
+
+def _numba_kernels():
+    """The numba kernels of the solvers not yet ported (compiled on first use)."""
     from camgeo.epipolar.solvers import _kernels as kernels
 
     return kernels
+
+
+def _indices(indices, num_data):
+    """``indices`` (or all pairs) as the kernels take them: C-contiguous int64."""
+    if indices is None:
+        return np.arange(num_data, dtype=np.int64)
+    return np.ascontiguousarray(indices, dtype=np.int64)
 
 
 def _reference_score(estimator, models, indices, threshold_sq, bound=np.inf):
@@ -65,22 +74,20 @@ def _reference_score(estimator, models, indices, threshold_sq, bound=np.inf):
 
 
 def _compiled_errors(kernel, models, indices, num_data, *data):
-    """Run an errors kernel of ``solvers/_kernels.py``: squared errors (M, n)."""
+    """Run an errors kernel of ``camgeo._core.epipolar``: squared errors (M, n)."""
     models = np.ascontiguousarray(models, dtype=np.float64)
-    indices = np.arange(num_data) if indices is None else np.asarray(indices, dtype=np.int64)
+    indices = _indices(indices, num_data)
     out = np.empty((len(models), len(indices)))
     kernel(models, *data, indices, out)
     return out
 
 
 def _compiled_score(kernel, models, indices, num_data, threshold_sq, bound, *data):
-    """Run a score kernel of ``solvers/_kernels.py`` on contiguous float64 models."""
+    """Run a score kernel of ``camgeo._core.epipolar`` on contiguous float64 models."""
     models = np.ascontiguousarray(models, dtype=np.float64)
-    if indices is None:
-        indices = np.arange(num_data)
+    indices = _indices(indices, num_data)
     counts = np.empty(len(models), dtype=np.int64)
     costs = np.empty(len(models))
-    indices = np.asarray(indices, dtype=np.int64)
     kernel(models, *data, indices, float(threshold_sq), float(bound), counts, costs)
     return counts, costs
 
@@ -109,17 +116,20 @@ def _band_probability(threshold, area, diagonal):
 def fundamental_refit(pixels1, pixels2, indices):
     """The normalized 8-point fit ``(F, valid)`` of the pairs ``indices`` of pixels (N, 2).
 
-    :func:`~camgeo.epipolar.solvers.fundamental_8pt` on ``pixels[indices]``; where numba
-    is installed, the normal matrix is accumulated and solved by compiled loops (no
-    N x 9 system, Jacobi eigen-decompositions).
+    :func:`~camgeo.epipolar.solvers.fundamental_8pt` on ``pixels[indices]``, by the
+    compiled kernel (C++, ``cpp/epipolar/refit.h``): the normal matrix accumulated and
+    solved without the N x 9 system, by Jacobi eigen-decompositions.
     """
     kernels = _kernels()
     if kernels is None:
         fundamental, valid = fundamental_8pt(pixels1[indices], pixels2[indices])
         return fundamental, bool(valid)
     fundamental = np.empty((3, 3))
-    indices = np.asarray(indices, dtype=np.int64)
-    valid = kernels.fundamental_refit(pixels1, pixels2, indices, DEGENERATE_RTOL, fundamental)
+    valid = kernels.fundamental_refit(
+        np.ascontiguousarray(pixels1, dtype=np.float64),
+        np.ascontiguousarray(pixels2, dtype=np.float64),
+        _indices(indices, len(pixels1)), DEGENERATE_RTOL, fundamental,
+    )  # fmt: skip
     return fundamental, bool(valid)
 
 
@@ -135,8 +145,8 @@ class FundamentalEstimator:
         self.pixels1 = np.ascontiguousarray(pixels1, dtype=np.float64)
         self.pixels2 = np.ascontiguousarray(pixels2, dtype=np.float64)
         self.num_data = len(pixels1)
-        self._n1, self._t1 = hartley_normalization(self.pixels1)
-        self._n2, self._t2 = hartley_normalization(self.pixels2)
+        self._n1, self._t1 = (np.ascontiguousarray(a) for a in hartley_normalization(self.pixels1))
+        self._n2, self._t2 = (np.ascontiguousarray(a) for a in hartley_normalization(self.pixels2))
         ones = np.ones((self.num_data, 1))
         self._h1 = np.concatenate([pixels1, ones], 1)
         self._h2 = np.concatenate([pixels2, ones], 1)
@@ -150,8 +160,9 @@ class FundamentalEstimator:
         if kernels is not None:
             models = np.empty((len(samples), 3, 3, 3))
             counts = np.empty(len(samples), dtype=np.int64)
-            kernels.fundamental_7pt_batch(self._n1, self._n2, np.asarray(samples, np.int64),
-                                          self._t1, self._t2, models, counts)  # fmt: skip
+            samples = np.ascontiguousarray(samples, dtype=np.int64)
+            _numba_kernels().fundamental_7pt_batch(self._n1, self._n2, samples, self._t1, self._t2, models,
+                                          counts)  # fmt: skip
             return models, counts
         models, counts = _solve_7pt(self._n1[samples], self._n2[samples])
         models = self._t2.T @ models @ self._t1
@@ -216,7 +227,7 @@ _LM_ITERATIONS = 10
 _LM_DIFF_STEP = 1e-7
 _LM_DAMPING = 1e-4
 # The rotations (6, 2, 3, 3) of the 6 forward-difference steps (of U, then of V).
-_LM_ROT_STEPS = _so3_exp((_LM_DIFF_STEP * np.eye(6)).reshape(6, 2, 3))
+_LM_ROT_STEPS = np.ascontiguousarray(_so3_exp((_LM_DIFF_STEP * np.eye(6)).reshape(6, 2, 3)))
 
 
 def _signed_sampson(essentials, rays1, rays2):
@@ -253,12 +264,14 @@ def refine_essential(essential, rays1, rays2, iterations=_LM_ITERATIONS, weights
     kernels = _kernels()
     if kernels is not None:  # the same loop, compiled
         sqrt_w = np.broadcast_to(np.asarray(sqrt_w, dtype=np.float64), (len(rays1),))
-        return kernels.refine_essential_lm(
-            np.ascontiguousarray(u), np.ascontiguousarray(v),
+        out = np.empty((3, 3))
+        kernels.refine_essential_lm(
+            np.ascontiguousarray(u, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64),
             np.ascontiguousarray(rays1, dtype=np.float64),
             np.ascontiguousarray(rays2, dtype=np.float64), np.ascontiguousarray(sqrt_w),
-            rot_steps, iterations, _LM_DIFF_STEP, _LM_DAMPING,
+            rot_steps, int(iterations), _LM_DIFF_STEP, _LM_DAMPING, out,
         )  # fmt: skip
+        return out
 
     def model(u, v):
         return u @ diag @ v.T
@@ -325,8 +338,9 @@ class EssentialEstimator:
         if kernels is not None:
             models = np.empty((len(samples), MAX_5PT_SOLUTIONS, 3, 3))
             counts = np.empty(len(samples), dtype=np.int64)
-            kernels.relpose_5pt_batch(self.rays1[samples], self.rays2[samples], MIX_5PT, models,
-                                      counts)  # fmt: skip
+            rays1 = np.ascontiguousarray(self.rays1[samples])
+            rays2 = np.ascontiguousarray(self.rays2[samples])
+            _numba_kernels().relpose_5pt_batch(rays1, rays2, _MIX_5PT, models, counts)
             return models, counts
         return _solve_5pt(self.rays1[samples], self.rays2[samples])
 
@@ -406,7 +420,7 @@ def homography_normal_dlt(points_src, points_dst):
 def _homography_from_normal(normal, params):
     """``(H, valid)`` of the DLT normal matrix (9, 9) and the normalization ``params`` (10,).
 
-    ``params`` as ``_kernels.homography_normal_matrix`` gives them: centroid, scale,
+    ``params``: centroid, scale,
     spread and largest |coordinate| of the source points, then of the destination points.
     """
     c1x, c1y, s1, spread1, largest1, c2x, c2y, s2, spread2, largest2 = (float(p) for p in params)
@@ -447,7 +461,9 @@ class HomographyEstimator:
         if kernels is not None:
             h = np.empty((len(samples), 3, 3))
             valid = np.empty(len(samples), dtype=bool)
-            kernels.homography_4pt_batch(self.pixels1[samples], self.pixels2[samples], h, valid)
+            src = np.ascontiguousarray(self.pixels1[samples])
+            dst = np.ascontiguousarray(self.pixels2[samples])
+            _numba_kernels().homography_4pt_batch(src, dst, h, valid)
             return h[:, None], valid[:, None]
         h, valid = homography_dlt(self.pixels1[samples], self.pixels2[samples], check_finite=False)
         return np.asarray(h)[:, None], np.asarray(valid)[:, None]
@@ -481,7 +497,7 @@ class HomographyEstimator:
             h, valid = homography_normal_dlt(self.pixels1[inliers], self.pixels2[inliers])
         else:
             h = np.empty((3, 3))
-            indices = np.asarray(inliers, dtype=np.int64)
+            indices = _indices(inliers, self.num_data)
             valid = kernels.homography_refit(self.pixels1, self.pixels2, indices, h)
         return h if valid else None
 

@@ -2,6 +2,7 @@
 // scores and refits of camgeo.epipolar.estimators. Shapes as the docstrings say, arrays
 // C-contiguous float64 / int64 / bool, checked by the Python side.
 #include "common/ndarray.h"
+#include "epipolar/homography_4pt.h"
 #include "epipolar/refine_essential.h"
 #include "epipolar/refit.h"
 #include "epipolar/scoring.h"
@@ -53,6 +54,15 @@ void bind_pixel_errors(nb::module_& m, const char* name, ErrorKernel kernel, con
 }  // namespace
 
 void bind_epipolar(nb::module_& m) {
+  m.def(
+      "homography_4pt_batch",
+      [](CF64 src, CF64 dst, F64 out, Bool valid) {
+        const std::int64_t s = static_cast<std::int64_t>(src.shape(0));
+        nb::gil_scoped_release release;
+        homography_4pt_batch(src.data(), dst.data(), s, out.data(), valid.data());
+      },
+      nb::arg("src"), nb::arg("dst"), nb::arg("out"), nb::arg("valid"),
+      "Homographies out (S, 3, 3) (dst ~ H src) and valid (S,) of samples src, dst (S, 4, 2).");
   bind_pixel_score(m, "sampson_score", sampson_score,
                    "Inlier counts (M,) and MSAC costs (M,) of fundamentals models (M, 3, 3)\n"
                    "on the pairs indices (n,) of pixels (N, 2): squared Sampson distances;\n"

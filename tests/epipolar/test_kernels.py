@@ -73,7 +73,7 @@ def test_four_point_kernel_matches_homography_dlt(rng):
     src[:5, 2] = 0.5 * (src[:5, 0] + src[:5, 1])  # three collinear points
     dst[5:10, 3] = dst[5:10, 0]  # a repeated point
     h, valid = np.empty((s, 3, 3)), np.empty(s, dtype=bool)
-    numba_kernels.homography_4pt_batch(src, dst, h, valid)
+    kernels.homography_4pt_batch(src, dst, h, valid)
     reference, reference_valid = homography_dlt(src, dst, check_finite=False)
     np.testing.assert_array_equal(valid, reference_valid)
     assert not valid[:10].any() and valid[10:].mean() > 0.99

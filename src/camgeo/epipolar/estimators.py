@@ -463,7 +463,7 @@ class HomographyEstimator:
             valid = np.empty(len(samples), dtype=bool)
             src = np.ascontiguousarray(self.pixels1[samples])
             dst = np.ascontiguousarray(self.pixels2[samples])
-            _numba_kernels().homography_4pt_batch(src, dst, h, valid)
+            kernels.homography_4pt_batch(src, dst, h, valid)
             return h[:, None], valid[:, None]
         h, valid = homography_dlt(self.pixels1[samples], self.pixels2[samples], check_finite=False)
         return np.asarray(h)[:, None], np.asarray(valid)[:, None]

@@ -2,6 +2,7 @@
 // scores and refits of camgeo.epipolar.estimators. Shapes as the docstrings say, arrays
 // C-contiguous float64 / int64 / bool, checked by the Python side.
 #include "common/ndarray.h"
+#include "epipolar/fundamental_7pt.h"
 #include "epipolar/homography_4pt.h"
 #include "epipolar/refine_essential.h"
 #include "epipolar/refit.h"
@@ -54,6 +55,17 @@ void bind_pixel_errors(nb::module_& m, const char* name, ErrorKernel kernel, con
 }  // namespace
 
 void bind_epipolar(nb::module_& m) {
+  m.def(
+      "fundamental_7pt_batch",
+      [](CF64 points1, CF64 points2, CI64 samples, CF64 t1, CF64 t2, F64 out, I64 counts) {
+        nb::gil_scoped_release release;
+        fundamental_7pt_batch(points1.data(), points2.data(), samples.data(), len(samples),
+                              t1.data(), t2.data(), out.data(), counts.data());
+      },
+      nb::arg("points1"), nb::arg("points2"), nb::arg("samples"), nb::arg("t1"), nb::arg("t2"),
+      nb::arg("out"), nb::arg("counts"),
+      "Seven-point fundamentals out (S, 3, 3, 3) and counts (S,) of samples (S, 7) of indices\n"
+      "into points1, points2 (N, 2), mapped by T2^T F T1 (t1, t2 (3, 3)), unit norm.");
   m.def(
       "homography_4pt_batch",
       [](CF64 src, CF64 dst, F64 out, Bool valid) {

@@ -52,7 +52,7 @@ def test_seven_point_kernel_matches_the_reference(rng):
     eye = np.eye(3)
     models, counts = np.empty((s, 3, 3, 3)), np.empty(s, dtype=np.int64)
     samples = np.arange(7 * s).reshape(s, 7)
-    numba_kernels.fundamental_7pt_batch(p1.reshape(-1, 2), p2.reshape(-1, 2), samples, eye, eye,
+    kernels.fundamental_7pt_batch(p1.reshape(-1, 2), p2.reshape(-1, 2), samples, eye, eye,
                                   models, counts)  # fmt: skip
     reference_models, reference_counts = solve_7pt_reference(p1, p2)
     assert not counts[:5].any()

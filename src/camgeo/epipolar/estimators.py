@@ -161,7 +161,7 @@ class FundamentalEstimator:
             models = np.empty((len(samples), 3, 3, 3))
             counts = np.empty(len(samples), dtype=np.int64)
             samples = np.ascontiguousarray(samples, dtype=np.int64)
-            _numba_kernels().fundamental_7pt_batch(self._n1, self._n2, samples, self._t1, self._t2, models,
+            kernels.fundamental_7pt_batch(self._n1, self._n2, samples, self._t1, self._t2, models,
                                           counts)  # fmt: skip
             return models, counts
         models, counts = _solve_7pt(self._n1[samples], self._n2[samples])

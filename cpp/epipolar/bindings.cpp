@@ -4,8 +4,10 @@
 #include "common/ndarray.h"
 #include "epipolar/fundamental_7pt.h"
 #include "epipolar/homography_4pt.h"
+#include "epipolar/real_roots.h"
 #include "epipolar/refine_essential.h"
 #include "epipolar/refit.h"
+#include "epipolar/relpose_5pt.h"
 #include "epipolar/scoring.h"
 
 namespace camgeo {
@@ -75,6 +77,17 @@ void bind_epipolar(nb::module_& m) {
       },
       nb::arg("src"), nb::arg("dst"), nb::arg("out"), nb::arg("valid"),
       "Homographies out (S, 3, 3) (dst ~ H src) and valid (S,) of samples src, dst (S, 4, 2).");
+  m.def(
+      "relpose_5pt_batch",
+      [](CF64 rays1, CF64 rays2, CF64 mix, F64 out, I64 counts) {
+        const std::int64_t s = static_cast<std::int64_t>(rays1.shape(0));
+        nb::gil_scoped_release release;
+        relpose_5pt_batch(rays1.data(), rays2.data(), s, mix.data(), out.data(), counts.data());
+      },
+      nb::arg("rays1"), nb::arg("rays2"), nb::arg("mix"), nb::arg("out"), nb::arg("counts"),
+      "Five-point essentials out (S, 10, 3, 3) and counts (S,) of ray samples (S, 5, 3);\n"
+      "mix (4, 4) mixes the null-space basis.");
+
   bind_pixel_score(m, "sampson_score", sampson_score,
                    "Inlier counts (M,) and MSAC costs (M,) of fundamentals models (M, 3, 3)\n"
                    "on the pairs indices (n,) of pixels (N, 2): squared Sampson distances;\n"
@@ -149,6 +162,16 @@ void bind_epipolar(nb::module_& m) {
       "signed Sampson errors of rays (N, 3) weighted by sqrt_weights (N,); rot_steps\n"
       "(6, 2, 3, 3). Writes E (3, 3) to out.");
 
+  m.def(
+      "real_roots",
+      [](CF64 poly, F64 roots) {
+        const int n = static_cast<int>(poly.shape(0));
+        if (n > kMaxCoefficients) return -1;
+        return real_roots(poly.data(), n, roots.data(), static_cast<int>(roots.shape(0)));
+      },
+      nb::arg("poly"), nb::arg("roots"),
+      "The real roots of poly (n <= 16, ascending coefficients) into roots, increasing; their\n"
+      "count (-1 for n > 16). For tests.");
   m.def(
       "symmetric_eigh",
       [](CF64 a, F64 values, F64 vectors) {

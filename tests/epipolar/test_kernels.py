@@ -21,7 +21,6 @@ from camgeo.homogeneous import homography_dlt
 
 relpose_module = sys.modules["camgeo.epipolar.solvers.relpose_5pt"]
 kernels = _compiled.core("epipolar")
-numba_kernels = pytest.importorskip("camgeo.epipolar.solvers._kernels")
 MIX = np.ascontiguousarray(relpose_module._MIX)
 
 
@@ -200,7 +199,7 @@ def test_five_point_kernel_matches_the_reference(rng):
     rays1[:3, 4] = rays1[:3, 3]  # a repeated ray pair: degenerate for both
     rays2[:3, 4] = rays2[:3, 3]
     models, counts = np.empty((s, 10, 3, 3)), np.empty(s, dtype=np.int64)
-    numba_kernels.relpose_5pt_batch(rays1, rays2, MIX, models, counts)
+    kernels.relpose_5pt_batch(rays1, rays2, MIX, models, counts)
     reference_models, reference_counts = relpose_module._solve(rays1, rays2)
     np.testing.assert_array_equal(counts, reference_counts)
     assert not counts[:3].any() and counts.sum() > 3 * s
@@ -221,7 +220,7 @@ def test_five_point_kernel_matches_the_reference(rng):
     assert np.quantile(np.maximum(epipolar, cubic)[valid], 0.99) < 1e-8
     # Pure translation (a skew-symmetric E) is not a special case.
     points = np.random.default_rng(0).uniform(-1, 1, (1, 5, 3)) + [0, 0, 5]
-    numba_kernels.relpose_5pt_batch(points, points + [1.0, 0, 0], MIX, models[:1],
+    kernels.relpose_5pt_batch(points, points + [1.0, 0, 0], MIX, models[:1],
                               counts[:1])  # fmt: skip
     truth = np.array([[0, 0, 0], [0, 0, -1], [0, 1, 0]]) / np.sqrt(2)
     assert min(min(np.abs(e - truth).max(), np.abs(e + truth).max())
@@ -236,7 +235,7 @@ def test_real_roots_of_polynomials(rng):
         quadratic = np.array([1.0 + rng.random(), 0.3, 1.0])  # no real root
         poly = np.polynomial.polynomial.polymul(poly, quadratic) * rng.uniform(0.1, 10)
         roots = np.empty(10)
-        count = numba_kernels.real_roots(np.ascontiguousarray(poly), roots)
+        count = kernels.real_roots(np.ascontiguousarray(poly), roots)
         close = np.min(np.abs(np.diff(known))) if len(known) > 1 else 1.0
         if close < 1e-2:
             continue
@@ -244,7 +243,7 @@ def test_real_roots_of_polynomials(rng):
         np.testing.assert_allclose(roots[:count], known, rtol=0, atol=1e-6)
     # A vanishing leading coefficient drops the root at infinity.
     roots = np.empty(10)
-    assert numba_kernels.real_roots(np.array([-2.0, 1.0, 0.0]), roots) == 1 and roots[0] == 2.0
+    assert kernels.real_roots(np.array([-2.0, 1.0, 0.0]), roots) == 1 and roots[0] == 2.0
 
 
 def test_compiled_levenberg_marquardt_matches_the_reference(rng, two_view, reference):

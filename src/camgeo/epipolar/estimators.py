@@ -52,13 +52,6 @@ def _kernels():
     return _compiled.fast_path("epipolar")
 
 
-def _numba_kernels():
-    """The numba kernels of the solvers not yet ported (compiled on first use)."""
-    from camgeo.epipolar.solvers import _kernels as kernels
-
-    return kernels
-
-
 def _indices(indices, num_data):
     """``indices`` (or all pairs) as the kernels take them: C-contiguous int64."""
     if indices is None:
@@ -340,7 +333,7 @@ class EssentialEstimator:
             counts = np.empty(len(samples), dtype=np.int64)
             rays1 = np.ascontiguousarray(self.rays1[samples])
             rays2 = np.ascontiguousarray(self.rays2[samples])
-            _numba_kernels().relpose_5pt_batch(rays1, rays2, _MIX_5PT, models, counts)
+            kernels.relpose_5pt_batch(rays1, rays2, _MIX_5PT, models, counts)
             return models, counts
         return _solve_5pt(self.rays1[samples], self.rays2[samples])
 

@@ -92,22 +92,11 @@ void fundamental_7pt_batch(const double* points1, const double* points2,
         for (int j = 0; j < 3; ++j)
           tmp[3 * i + j] = cand[3 * i] * t1[j] + cand[3 * i + 1] * t1[3 + j] +
                            cand[3 * i + 2] * t1[6 + j];
-      double norm = 0.0;
       double* slot = slots + 9 * counts[k];
-      for (int i = 0; i < 3; ++i) {
-        for (int j = 0; j < 3; ++j) {
-          const double v = t2[i] * tmp[j] + t2[3 + i] * tmp[3 + j] + t2[6 + i] * tmp[6 + j];
-          slot[3 * i + j] = v;
-          norm += v * v;
-        }
-      }
-      if (!(norm > 0.0) || !std::isfinite(norm)) {
-        std::fill(slot, slot + 9, 0.0);
-        continue;
-      }
-      const double inv = 1.0 / std::sqrt(norm);
-      for (int i = 0; i < 9; ++i) slot[i] *= inv;
-      counts[k] += 1;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          slot[3 * i + j] = t2[i] * tmp[j] + t2[3 + i] * tmp[3 + j] + t2[6 + i] * tmp[6 + j];
+      if (scale_to_unit(slot)) counts[k] += 1;
     }
   }
 }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "epipolar/ray_terms.h"
 #include "epipolar/small_linalg.h"
 
 namespace camgeo::epipolar {
@@ -12,16 +13,9 @@ namespace {
 // The signed Sampson residual of pair i: e / sqrt(max(den, 1e-300)).
 inline double signed_sampson(const double* e, const double* rays1, const double* rays2,
                              std::int64_t i) {
-  const double p0 = rays1[3 * i], p1 = rays1[3 * i + 1], p2 = rays1[3 * i + 2];
-  const double q0 = rays2[3 * i], q1 = rays2[3 * i + 1], q2 = rays2[3 * i + 2];
-  const double l0 = e[0] * p0 + e[1] * p1 + e[2] * p2;
-  const double l1 = e[3] * p0 + e[4] * p1 + e[5] * p2;
-  const double l2 = e[6] * p0 + e[7] * p1 + e[8] * p2;
-  const double k0 = e[0] * q0 + e[3] * q1 + e[6] * q2;
-  const double k1 = e[1] * q0 + e[4] * q1 + e[7] * q2;
-  const double k2 = e[2] * q0 + e[5] * q1 + e[8] * q2;
-  const double alg = l0 * q0 + l1 * q1 + l2 * q2;
-  const double den = l0 * l0 + l1 * l1 + l2 * l2 + k0 * k0 + k1 * k1 + k2 * k2 - 2.0 * alg * alg;
+  double alg, gradient;
+  epipolar_terms(e, rays1 + 3 * i, rays2 + 3 * i, alg, gradient);
+  const double den = gradient - 2.0 * alg * alg;
   return alg / std::sqrt(den > 1e-300 ? den : 1e-300);
 }
 

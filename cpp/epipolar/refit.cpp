@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "epipolar/small_linalg.h"
 #include "epipolar/tolerances.h"
@@ -11,7 +12,7 @@ namespace camgeo::epipolar {
 namespace {
 
 struct Hartley {
-  double cx, cy, spread, largest;
+  double cx, cy, spread, largest, scale;  // scale = sqrt(2) / spread (1 where spread is 0)
 };
 
 // Centroid, mean distance to it and largest |coordinate| of points[indices].
@@ -32,7 +33,7 @@ Hartley hartley_subset(const double* points, const std::int64_t* indices, std::i
     spread += std::sqrt(dx * dx + dy * dy);
   }
   spread /= static_cast<double>(n);
-  return {cx, cy, spread, largest};
+  return {cx, cy, spread, largest, std::sqrt(2.0) / (spread > 0.0 ? spread : 1.0)};
 }
 
 // The upper triangle of normal += row row^T.
@@ -48,30 +49,41 @@ inline void symmetrize(double* normal) {
     for (int j = 0; j < i; ++j) normal[9 * i + j] = normal[9 * j + i];
 }
 
-inline double hartley_scale(double spread) { return std::sqrt(2.0) / (spread > 0.0 ? spread : 1.0); }
+// The 9 x 9 normal matrix (symmetric) of the rows that add_rows(x1, y1, x2, y2, row, normal)
+// accumulates for each pair, on Hartley-normalized coordinates; the two normalizations.
+template <typename AddRows>
+std::pair<Hartley, Hartley> normal_matrix(const double* pixels1, const double* pixels2,
+                                          const std::int64_t* indices, std::int64_t n,
+                                          double* normal, AddRows add_rows) {
+  const Hartley h1 = hartley_subset(pixels1, indices, n);
+  const Hartley h2 = hartley_subset(pixels2, indices, n);
+  std::fill(normal, normal + 81, 0.0);
+  double row[9];
+  for (std::int64_t k = 0; k < n; ++k) {
+    const std::int64_t idx = indices[k];
+    add_rows((pixels1[2 * idx] - h1.cx) * h1.scale, (pixels1[2 * idx + 1] - h1.cy) * h1.scale,
+             (pixels2[2 * idx] - h2.cx) * h2.scale, (pixels2[2 * idx + 1] - h2.cy) * h2.scale,
+             row, normal);
+  }
+  symmetrize(normal);
+  return {h1, h2};
+}
 
 }  // namespace
 
 bool fundamental_refit(const double* pixels1, const double* pixels2,
                        const std::int64_t* indices, std::int64_t num_indices, double rtol,
                        double* out) {
-  const Hartley h1 = hartley_subset(pixels1, indices, num_indices);
-  const Hartley h2 = hartley_subset(pixels2, indices, num_indices);
-  const double s1 = hartley_scale(h1.spread), s2 = hartley_scale(h2.spread);
-  double normal[81] = {};
-  double row[9];
-  for (std::int64_t k = 0; k < num_indices; ++k) {
-    const std::int64_t idx = indices[k];
-    const double x1 = (pixels1[2 * idx] - h1.cx) * s1;
-    const double y1 = (pixels1[2 * idx + 1] - h1.cy) * s1;
-    const double x2 = (pixels2[2 * idx] - h2.cx) * s2;
-    const double y2 = (pixels2[2 * idx + 1] - h2.cy) * s2;
-    row[0] = x2 * x1, row[1] = x2 * y1, row[2] = x2;
-    row[3] = y2 * x1, row[4] = y2 * y1, row[5] = y2;
-    row[6] = x1, row[7] = y1, row[8] = 1.0;
-    accumulate_normal(row, normal);
-  }
-  symmetrize(normal);
+  double normal[81];
+  const auto [h1, h2] = normal_matrix(pixels1, pixels2, indices, num_indices, normal,
+                                      [](double x1, double y1, double x2, double y2, double* row,
+                                         double* normal_) {
+                                        row[0] = x2 * x1, row[1] = x2 * y1, row[2] = x2;
+                                        row[3] = y2 * x1, row[4] = y2 * y1, row[5] = y2;
+                                        row[6] = x1, row[7] = y1, row[8] = 1.0;
+                                        accumulate_normal(row, normal_);
+                                      });
+  const double s1 = h1.scale, s2 = h2.scale;
   const double t1[9] = {s1, 0.0, -h1.cx * s1, 0.0, s1, -h1.cy * s1, 0.0, 0.0, 1.0};
   const double t2[9] = {s2, 0.0, -h2.cx * s2, 0.0, s2, -h2.cy * s2, 0.0, 0.0, 1.0};
   double values[9], vectors[81];
@@ -111,27 +123,20 @@ bool fundamental_refit(const double* pixels1, const double* pixels2,
 
 bool homography_refit(const double* pixels1, const double* pixels2,
                       const std::int64_t* indices, std::int64_t num_indices, double* out) {
-  const Hartley h1 = hartley_subset(pixels1, indices, num_indices);
-  const Hartley h2 = hartley_subset(pixels2, indices, num_indices);
-  const double s1 = hartley_scale(h1.spread), s2 = hartley_scale(h2.spread);
-  double normal[81] = {};
-  double row[9];
-  for (std::int64_t k = 0; k < num_indices; ++k) {
-    const std::int64_t idx = indices[k];
-    const double x = (pixels1[2 * idx] - h1.cx) * s1;
-    const double y = (pixels1[2 * idx + 1] - h1.cy) * s1;
-    const double u = (pixels2[2 * idx] - h2.cx) * s2;
-    const double v = (pixels2[2 * idx + 1] - h2.cy) * s2;
-    row[0] = -x, row[1] = -y, row[2] = -1.0;
-    row[3] = 0.0, row[4] = 0.0, row[5] = 0.0;
-    row[6] = u * x, row[7] = u * y, row[8] = u;
-    accumulate_normal(row, normal);
-    row[0] = 0.0, row[1] = 0.0, row[2] = 0.0;
-    row[3] = -x, row[4] = -y, row[5] = -1.0;
-    row[6] = v * x, row[7] = v * y, row[8] = v;
-    accumulate_normal(row, normal);
-  }
-  symmetrize(normal);
+  double normal[81];
+  const auto [h1, h2] = normal_matrix(pixels1, pixels2, indices, num_indices, normal,
+                                      [](double x, double y, double u, double v, double* row,
+                                         double* normal_) {
+                                        row[0] = -x, row[1] = -y, row[2] = -1.0;
+                                        row[3] = 0.0, row[4] = 0.0, row[5] = 0.0;
+                                        row[6] = u * x, row[7] = u * y, row[8] = u;
+                                        accumulate_normal(row, normal_);
+                                        row[0] = 0.0, row[1] = 0.0, row[2] = 0.0;
+                                        row[3] = -x, row[4] = -y, row[5] = -1.0;
+                                        row[6] = v * x, row[7] = v * y, row[8] = v;
+                                        accumulate_normal(row, normal_);
+                                      });
+  const double s1 = h1.scale, s2 = h2.scale;
   double values[9], vectors[81];
   jacobi_eigh(normal, 9, values, vectors);
   const double sv1 = std::sqrt(std::max(values[1], 0.0));

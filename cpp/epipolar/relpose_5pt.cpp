@@ -242,21 +242,10 @@ void relpose_5pt_batch(const double* rays1, const double* rays2, std::int64_t nu
       if (!(best > 0.0)) continue;
       const double x = vx / vw, y = vy / vw;
       double* slot = slots + 9 * counts[k];
-      double norm = 0.0;
-      for (int i = 0; i < 3; ++i) {
-        for (int j = 0; j < 3; ++j) {
-          const double v = x * e[i][j][0] + y * e[i][j][1] + z * e[i][j][2] + e[i][j][3];
-          slot[3 * i + j] = v;
-          norm += v * v;
-        }
-      }
-      if (!(norm > 0.0) || !std::isfinite(norm)) {
-        std::fill(slot, slot + 9, 0.0);
-        continue;
-      }
-      const double inv = 1.0 / std::sqrt(norm);
-      for (int i = 0; i < 9; ++i) slot[i] *= inv;
-      counts[k] += 1;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+          slot[3 * i + j] = x * e[i][j][0] + y * e[i][j][1] + z * e[i][j][2] + e[i][j][3];
+      if (scale_to_unit(slot)) counts[k] += 1;
     }
   }
 }

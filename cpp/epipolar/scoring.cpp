@@ -5,6 +5,8 @@
 #include <limits>
 #include <vector>
 
+#include "epipolar/ray_terms.h"
+
 namespace camgeo::epipolar {
 
 namespace {
@@ -75,19 +77,10 @@ struct RaySampson {
       den = 0.0;
       return;
     }
-    const double* r1 = p.data1 + 3 * idx;
-    const double* r2 = p.data2 + 3 * idx;
-    const double p0 = r1[0], p1 = r1[1], p2 = r1[2];
-    const double q0 = r2[0], q1 = r2[1], q2 = r2[2];
-    const double l0 = e[0] * p0 + e[1] * p1 + e[2] * p2;
-    const double l1 = e[3] * p0 + e[4] * p1 + e[5] * p2;
-    const double l2 = e[6] * p0 + e[7] * p1 + e[8] * p2;
-    const double k0 = e[0] * q0 + e[3] * q1 + e[6] * q2;
-    const double k1 = e[1] * q0 + e[4] * q1 + e[7] * q2;
-    const double k2 = e[2] * q0 + e[5] * q1 + e[8] * q2;
-    const double alg = l0 * q0 + l1 * q1 + l2 * q2;
+    double alg, gradient;
+    epipolar_terms(e, p.data1 + 3 * idx, p.data2 + 3 * idx, alg, gradient);
     const double alg2 = alg * alg;
-    den = l0 * l0 + l1 * l1 + l2 * l2 + k0 * k0 + k1 * k1 + k2 * k2 - 2.0 * alg2;
+    den = gradient - 2.0 * alg2;
     num = alg2 * p.scale;
   }
   double error(const double* e, std::int64_t idx) const {
@@ -253,37 +246,33 @@ void errors(const Residual& residual, const double* models, std::int64_t num_mod
   }
 }
 
-bool vectorized(std::int64_t num_models, double bound) {
-  return bound == kInf || num_models >= kVectorModels;
+// All models at once (no bound, or many models), else model by model with the bound.
+template <typename Residual>
+void score(const Residual& residual, RowsKernel rows, const double* models,
+           std::int64_t num_models, double t2, double bound, std::int64_t* counts,
+           double* costs) {
+  if (bound == kInf || num_models >= kVectorModels) {
+    score_all(rows, models, num_models, residual.p, t2, counts, costs);
+  } else {
+    score_bounded(residual, models, num_models, t2, bound, counts, costs);
+  }
 }
 
 }  // namespace
 
 void sampson_score(const double* models, std::int64_t num_models, const PairSet& pairs,
                    double t2, double bound, std::int64_t* counts, double* costs) {
-  if (vectorized(num_models, bound)) {
-    score_all(sampson_rows, models, num_models, pairs, t2, counts, costs);
-  } else {
-    score_bounded(Sampson{pairs}, models, num_models, t2, bound, counts, costs);
-  }
+  score(Sampson{pairs}, sampson_rows, models, num_models, t2, bound, counts, costs);
 }
 
 void transfer_score(const double* models, std::int64_t num_models, const PairSet& pairs,
                     double t2, double bound, std::int64_t* counts, double* costs) {
-  if (vectorized(num_models, bound)) {
-    score_all(transfer_rows, models, num_models, pairs, t2, counts, costs);
-  } else {
-    score_bounded(Transfer{pairs}, models, num_models, t2, bound, counts, costs);
-  }
+  score(Transfer{pairs}, transfer_rows, models, num_models, t2, bound, counts, costs);
 }
 
 void ray_sampson_score(const double* models, std::int64_t num_models, const PairSet& pairs,
                        double t2, double bound, std::int64_t* counts, double* costs) {
-  if (vectorized(num_models, bound)) {
-    score_all(ray_sampson_rows, models, num_models, pairs, t2, counts, costs);
-  } else {
-    score_bounded(RaySampson{pairs}, models, num_models, t2, bound, counts, costs);
-  }
+  score(RaySampson{pairs}, ray_sampson_rows, models, num_models, t2, bound, counts, costs);
 }
 
 void sampson_errors(const double* models, std::int64_t num_models, const PairSet& pairs,

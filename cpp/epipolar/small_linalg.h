@@ -17,13 +17,30 @@
 
 namespace camgeo::epipolar {
 
+// The C - R null vectors of an upper-triangular a[:R, :R] (the free columns after it): a 1
+// in one free coordinate, 0 in the others, back-substituted; column j of a is coordinate
+// perm[j] of the vectors, written to basis[q * C + perm[j]].
+template <int R, int C>
+inline void back_substitute(const double (&a)[R][C], const int* perm, double* basis) {
+  double x[C];
+  for (int q = 0; q < C - R; ++q) {
+    for (int j = R; j < C; ++j) x[j] = 0.0;
+    x[R + q] = 1.0;
+    for (int i = R - 1; i >= 0; --i) {
+      double total = a[i][R + q];
+      for (int j = i + 1; j < R; ++j) total += a[i][j] * x[j];
+      x[i] = -total / a[i][i];
+    }
+    for (int j = 0; j < C; ++j) basis[q * C + perm[j]] = x[j];
+  }
+}
+
 // Null space of a[:R, :C] by Gaussian elimination with full pivoting; a is overwritten.
 // Writes the C - R vectors with a 1 in one free coordinate and 0 in the others into
 // basis[q * C + j]; false when a pivot falls below rtol times the first (largest) one.
 template <int R, int C>
 inline bool null_space(double (&a)[R][C], double rtol, double* basis) {
   int perm[C];
-  double x[C];
   for (int j = 0; j < C; ++j) perm[j] = j;
   double first = 0.0;
   for (int k = 0; k < R; ++k) {
@@ -56,16 +73,7 @@ inline bool null_space(double (&a)[R][C], double rtol, double* basis) {
       }
     }
   }
-  for (int q = 0; q < C - R; ++q) {
-    for (int j = R; j < C; ++j) x[j] = 0.0;
-    x[R + q] = 1.0;
-    for (int i = R - 1; i >= 0; --i) {
-      double total = a[i][R + q];
-      for (int j = i + 1; j < R; ++j) total += a[i][j] * x[j];
-      x[i] = -total / a[i][i];
-    }
-    for (int j = 0; j < C; ++j) basis[q * C + perm[j]] = x[j];
-  }
+  back_substitute<R, C>(a, perm, basis);
   return true;
 }
 
@@ -96,17 +104,23 @@ inline bool null_space_rows(double (&a)[R][C], double rtol, double* basis) {
       }
     }
   }
-  double x[C];
-  for (int q = 0; q < C - R; ++q) {
-    for (int j = R; j < C; ++j) x[j] = 0.0;
-    x[R + q] = 1.0;
-    for (int i = R - 1; i >= 0; --i) {
-      double total = a[i][R + q];
-      for (int j = i + 1; j < R; ++j) total += a[i][j] * x[j];
-      x[i] = -total / a[i][i];
-    }
-    for (int j = 0; j < C; ++j) basis[q * C + j] = x[j];
+  int order[C];
+  for (int j = 0; j < C; ++j) order[j] = j;
+  back_substitute<R, C>(a, order, basis);
+  return true;
+}
+
+// Scales the 9 entries of slot to unit norm; false (slot zeroed) where the norm is 0 or not
+// finite.
+inline bool scale_to_unit(double* slot) {
+  double norm = 0.0;
+  for (int i = 0; i < 9; ++i) norm += slot[i] * slot[i];
+  if (!(norm > 0.0) || !std::isfinite(norm)) {
+    for (int i = 0; i < 9; ++i) slot[i] = 0.0;
+    return false;
   }
+  const double inv = 1.0 / std::sqrt(norm);
+  for (int i = 0; i < 9; ++i) slot[i] *= inv;
   return true;
 }
 

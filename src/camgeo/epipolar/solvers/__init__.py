@@ -4,6 +4,8 @@ Not here: RANSAC (``camgeo.robust``) and the robust ``find_*`` functions (``epip
 
 Recipe to add a solver: write ``solvers/<name>.py`` opening with the equation, the paper and the
 preconditions; add its row to ``docs/solvers.md``; add it to ``tests/epipolar/test_solvers.py``.
+The estimators' compiled twins (C++) live in ``cpp/epipolar/`` (one file each, bound in
+``cpp/epipolar/bindings.cpp``); ``tests/epipolar/test_kernels.py`` holds them to these solvers.
 """
 
 from camgeo.epipolar.solvers.fundamental_7pt import fundamental_7pt

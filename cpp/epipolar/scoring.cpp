@@ -116,16 +116,18 @@ void score_bounded(const Residual& residual, const double* models, std::int64_t 
   }
 }
 
-// The loops over the models inside run in AVX2 where the CPU has it (chosen at load time;
-// the same arithmetic: no FMA, no reassociation), else in the baseline's SSE2. They may
-// evaluate the comparisons and quotients of every model without branches (no trapping
+// The loops over the models inside run in AVX-512 or AVX2 where the CPU has them (chosen at
+// load time, as the numba kernels they replace used the host's widest vectors), else in the
+// baseline's SSE2: the same arithmetic in each (no FMA contraction, no reassociation). They
+// may evaluate the comparisons and quotients of every model without branches (no trapping
 // math: FP exceptions are never enabled here; the results are the same IEEE values), which
 // is what lets the compiler vectorize them.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define CAMGEO_VECTOR_CLONES \
-  __attribute__((target_clones("avx2", "default"), optimize("no-trapping-math")))
+#define CAMGEO_VECTOR_CLONES                                     \
+  __attribute__((target_clones("avx512f", "avx2", "default"), \
+                 optimize("no-trapping-math", "fp-contract=off")))
 #elif defined(__GNUC__) && !defined(__clang__)
-#define CAMGEO_VECTOR_CLONES __attribute__((optimize("no-trapping-math")))
+#define CAMGEO_VECTOR_CLONES __attribute__((optimize("no-trapping-math", "fp-contract=off")))
 #else
 #define CAMGEO_VECTOR_CLONES
 #endif

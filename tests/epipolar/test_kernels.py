@@ -276,3 +276,25 @@ def test_jacobi_eigen_decomposition_matches_numpy(rng):
             reference_values, reference_vectors = np.linalg.eigh(a)
             np.testing.assert_allclose(values, reference_values, rtol=0, atol=1e-12 * values[-1])
             np.testing.assert_allclose(np.abs(vectors.T @ reference_vectors), np.eye(n), atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["F", "H", "E"])
+def test_kernels_take_strided_models_and_any_integer_indices(rng, two_view, reference, kind):
+    """The estimators hand the C++ kernels contiguous float64 / int64 copies where needed."""
+    estimator, models = _models_and_data(rng, two_view, kind)
+    strided = models[1::2]
+    indices = rng.permutation(300)[:150].astype(np.int32)[::-1]
+    counts, costs = estimator.score(strided, indices, 4.0)
+    errors = estimator.squared_errors(strided, indices)
+    with reference():
+        reference_counts, reference_costs = estimator.score(strided, indices, 4.0)
+        reference_errors = estimator.squared_errors(strided, indices)
+    np.testing.assert_array_equal(counts, reference_counts)
+    np.testing.assert_allclose(costs, reference_costs, rtol=1e-10)
+    np.testing.assert_allclose(errors, reference_errors, rtol=1e-9, atol=1e-12)
+
+
+def test_test_hooks_refuse_sizes_beyond_their_work_space():
+    """real_roots and symmetric_eigh work in fixed-size arrays: larger inputs are refused."""
+    assert kernels.real_roots(np.ones(17), np.empty(16)) == -1
+    assert not kernels.symmetric_eigh(np.eye(10), np.empty(10), np.empty((10, 10)))

@@ -1,4 +1,4 @@
-"""The compiled two-view kernels (numba) against their vectorized references."""
+"""The compiled two-view kernels (C++, ``camgeo._core.epipolar``) against their references."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from camgeo import _compiled
 from camgeo.epipolar import find_essential_matrix, find_fundamental_matrix, find_homography
 from camgeo.epipolar.estimators import (
     EssentialEstimator,
@@ -18,23 +19,15 @@ from camgeo.epipolar.estimators import (
 from camgeo.epipolar.solvers.fundamental_7pt import _solve as solve_7pt_reference
 from camgeo.homogeneous import homography_dlt
 
-estimators_module = sys.modules["camgeo.epipolar.estimators"]
 relpose_module = sys.modules["camgeo.epipolar.solvers.relpose_5pt"]
-kernels = pytest.importorskip("camgeo.epipolar.solvers._kernels")
+kernels = _compiled.core("epipolar")
+MIX = np.ascontiguousarray(relpose_module._MIX)
 
 
 @pytest.fixture
-def reference(monkeypatch):
-    """Switch the estimators to the vectorized reference inside ``with reference():``."""
-
-    class Switch:
-        def __enter__(self):
-            monkeypatch.setattr(estimators_module, "_USE_COMPILED", False)
-
-        def __exit__(self, *exc):
-            monkeypatch.setattr(estimators_module, "_USE_COMPILED", True)
-
-    return Switch
+def reference():
+    """The estimators take the vectorized reference inside ``with reference():``."""
+    return _compiled.references
 
 
 def _same_solutions(models, counts, reference_models, reference_counts, atol):
@@ -206,7 +199,7 @@ def test_five_point_kernel_matches_the_reference(rng):
     rays1[:3, 4] = rays1[:3, 3]  # a repeated ray pair: degenerate for both
     rays2[:3, 4] = rays2[:3, 3]
     models, counts = np.empty((s, 10, 3, 3)), np.empty(s, dtype=np.int64)
-    kernels.relpose_5pt_batch(rays1, rays2, relpose_module._MIX, models, counts)
+    kernels.relpose_5pt_batch(rays1, rays2, MIX, models, counts)
     reference_models, reference_counts = relpose_module._solve(rays1, rays2)
     np.testing.assert_array_equal(counts, reference_counts)
     assert not counts[:3].any() and counts.sum() > 3 * s
@@ -227,7 +220,7 @@ def test_five_point_kernel_matches_the_reference(rng):
     assert np.quantile(np.maximum(epipolar, cubic)[valid], 0.99) < 1e-8
     # Pure translation (a skew-symmetric E) is not a special case.
     points = np.random.default_rng(0).uniform(-1, 1, (1, 5, 3)) + [0, 0, 5]
-    kernels.relpose_5pt_batch(points, points + [1.0, 0, 0], relpose_module._MIX, models[:1],
+    kernels.relpose_5pt_batch(points, points + [1.0, 0, 0], MIX, models[:1],
                               counts[:1])  # fmt: skip
     truth = np.array([[0, 0, 0], [0, 0, -1], [0, 1, 0]]) / np.sqrt(2)
     assert min(min(np.abs(e - truth).max(), np.abs(e + truth).max())
@@ -283,3 +276,25 @@ def test_jacobi_eigen_decomposition_matches_numpy(rng):
             reference_values, reference_vectors = np.linalg.eigh(a)
             np.testing.assert_allclose(values, reference_values, rtol=0, atol=1e-12 * values[-1])
             np.testing.assert_allclose(np.abs(vectors.T @ reference_vectors), np.eye(n), atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["F", "H", "E"])
+def test_kernels_take_strided_models_and_any_integer_indices(rng, two_view, reference, kind):
+    """The estimators hand the C++ kernels contiguous float64 / int64 copies where needed."""
+    estimator, models = _models_and_data(rng, two_view, kind)
+    strided = models[1::2]
+    indices = rng.permutation(300)[:150].astype(np.int32)[::-1]
+    counts, costs = estimator.score(strided, indices, 4.0)
+    errors = estimator.squared_errors(strided, indices)
+    with reference():
+        reference_counts, reference_costs = estimator.score(strided, indices, 4.0)
+        reference_errors = estimator.squared_errors(strided, indices)
+    np.testing.assert_array_equal(counts, reference_counts)
+    np.testing.assert_allclose(costs, reference_costs, rtol=1e-10)
+    np.testing.assert_allclose(errors, reference_errors, rtol=1e-9, atol=1e-12)
+
+
+def test_test_hooks_refuse_sizes_beyond_their_work_space():
+    """real_roots and symmetric_eigh work in fixed-size arrays: larger inputs are refused."""
+    assert kernels.real_roots(np.ones(17), np.empty(16)) == -1
+    assert not kernels.symmetric_eigh(np.eye(10), np.empty(10), np.empty((10, 10)))

@@ -10,8 +10,8 @@ Pinhole with OpenCV's distortion (``PinholeModel``):
 2. The same with Jacobians (d pixels / d point and d pixels / d params)
    against ``cv2.projectPoints``.
 3. Unproject 100,000 pixels of the same lens: camgeo (exact Newton; its
-   compiled NumPy kernel where numba is installed, and the array-API
-   reference path on its own row) against ``cv2.undistortPoints`` with its
+   compiled C++ kernel for NumPy float64, and the array-API reference path
+   on its own row) against ``cv2.undistortPoints`` with its
    default criteria (5 fixed-point iterations: fast, not converged on a
    strong lens) and with tight criteria (converged to 1e-11 px, slow). The
    accuracy columns are the largest distance in pixels between each result
@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from _harness import Row, median_time
 
-from camgeo.camera.models import pinhole
+from camgeo import _compiled
 from camgeo.testing.cameras import strong_rational_lens
 
 
@@ -171,18 +171,14 @@ def bench_pinhole_unproject(quick: bool) -> list[Row]:
     e_camgeo = reprojection_error(rays[:, :2] / rays[:, 2:])
     e_default = reprojection_error(opencv_default().reshape(-1, 2))
     e_tight = reprojection_error(opencv_tight().reshape(-1, 2))
-    # The array-API reference path (what runs without numba, and for torch).
-    compiled = pinhole._kernels() is not None
-    pinhole._USE_COMPILED = False
-    try:
+    # The array-API reference path (what torch runs).
+    with _compiled.references():
         t_reference = median_time(camgeo_unproject, quick=quick)
         rays, valid = camgeo_unproject()
-    finally:
-        pinhole._USE_COMPILED = True
     assert valid.all()
     e_reference = reprojection_error(rays[:, :2] / rays[:, 2:])
     operation = "pinhole unproject, strong rational lens"
-    fast = operation + (" (numba kernel)" if compiled else " (array API, no numba)")
+    fast = operation + " (C++ kernel)"
     return [
         Row(
             fast,

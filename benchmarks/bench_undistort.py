@@ -6,7 +6,7 @@ undistorted pinhole with the same ``K`` (OpenCV: ``newCameraMatrix =
 cameraMatrix``). Rows:
 
 - maps included: ``undistort_image(image, camera)`` (the maps built by the
-  compiled kernel, then ``cv2.remap``) against ``cv2.initUndistortRectifyMap``
+  compiled C++ kernel, then ``cv2.remap``) against ``cv2.initUndistortRectifyMap``
   (CV_32FC1) + ``cv2.remap`` (goal <= 1.2x);
 - maps reused: ``maps(image)`` against ``cv2.remap`` with OpenCV's float maps
   (goal <= 1.05x), and, published beside it, against ``cv2.remap`` with the
@@ -28,9 +28,9 @@ from __future__ import annotations
 import numpy as np
 from _harness import Row, median_time
 
+from camgeo import _compiled
 from camgeo.camera import Camera
 from camgeo.imaging import sample_image, undistort_image, undistortion_maps
-from camgeo.imaging import undistort as _undistort
 from camgeo.testing.cameras import example_fisheye_lens, strong_rational_lens
 
 
@@ -174,17 +174,13 @@ def bench_undistort_image(quick: bool) -> list[Row]:
             "px (map)",
         ),
     ]
-    previous = _undistort._USE_COMPILED
-    _undistort._USE_COMPILED = False
-    try:
+    with _compiled.references():
 
         def reference_maps():
             return undistortion_maps(camera)
 
         slow = _times([opencv_maps, reference_maps], quick, rounds=3)
         reference = reference_maps()
-    finally:
-        _undistort._USE_COMPILED = previous
     rows.append(
         Row(
             "undistortion_maps (array-API reference, NumPy)",

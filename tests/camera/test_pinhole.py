@@ -8,15 +8,22 @@ compares with OpenCV itself.
 
 from __future__ import annotations
 
-import importlib.util
+import contextlib
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import camgeo
 import camgeo.camera.models.pinhole as pinhole
+from camgeo import _compiled
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, PinholeModel
 from camgeo.camera.registry import model_class
 from camgeo.testing.cameras import (
@@ -27,19 +34,17 @@ from camgeo.testing.cameras import (
 )
 
 COUNTS = list(DISTORTION_COUNTS)
-HAS_NUMBA = importlib.util.find_spec("numba") is not None
-# The compiled NumPy kernel of the inversion runs where numba is installed; without it
-# the "compiled" cases would only repeat the reference ones.
-PATHS = [
-    pytest.param("compiled", marks=pytest.mark.skipif(not HAS_NUMBA, reason="needs numba")),
-    "reference",
-]
 
 
-@pytest.fixture
-def reference_path(monkeypatch):
-    """Run the array-API reference instead of the compiled NumPy kernel."""
-    monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
+@pytest.fixture(params=["compiled", "reference"])
+def path(request):
+    """The compiled NumPy kernel of the inversion (camgeo._core.camera), or the array-API
+    reference it is held to (what torch runs), for the whole test."""
+    if request.param == "reference":
+        with _compiled.references():
+            yield request.param
+    else:
+        yield request.param
 
 
 def opencv_formula(points, fx, fy, cx, cy, skew, k):
@@ -400,21 +405,19 @@ def test_blocked_evaluation_matches_one_block(rng, monkeypatch):
         np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(model.project(points)[0], big[0])
     pixels = big[0][big[1]]
-    monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
-    blocked_rays = model.unproject(pixels)
-    monkeypatch.setattr(pinhole, "_BLOCK", 8192)
-    for got, want in zip(blocked_rays, model.unproject(pixels), strict=True):
-        np.testing.assert_array_equal(got, want)
+    with _compiled.references():
+        blocked_rays = model.unproject(pixels)
+        monkeypatch.setattr(pinhole, "_BLOCK", 8192)
+        for got, want in zip(blocked_rays, model.unproject(pixels), strict=True):
+            np.testing.assert_array_equal(got, want)
 
 
 # Undistortion and unprojection --------------------------------------------------------------
 
 
-@pytest.mark.parametrize("path", PATHS)
-def test_strong_rational_lens_round_trip_on_every_pixel(path, monkeypatch):
+def test_strong_rational_lens_round_trip_on_every_pixel(path):
     model, size = strong_rational_lens()
     if path == "reference":
-        monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
         pixels = image_grid(size, 3.0)
     else:
         pixels = image_grid(size, 1.0)  # every pixel of the 1920 x 1080 image
@@ -426,11 +429,8 @@ def test_strong_rational_lens_round_trip_on_every_pixel(path, monkeypatch):
     assert np.abs(back - pixels).max() < 1e-9
 
 
-@pytest.mark.parametrize("path", PATHS)
-def test_folding_lens_mask_is_exactly_the_fold(path, monkeypatch):
+def test_folding_lens_mask_is_exactly_the_fold(path):
     model, size = folding_lens()
-    if path == "reference":
-        monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
     pixels = image_grid(size, 2.0, margin=40)  # beyond the image too: not an error
     rays, valid = model.unproject(pixels)
     rho = np.hypot(*((pixels - [639.5, 359.5]) / 600.0).T)
@@ -462,13 +462,8 @@ def test_pixels_just_inside_the_fold_round_trip():
     assert not model.unproject(pixels)[1].any()
 
 
-@pytest.mark.parametrize("path", PATHS)
-def test_folding_lens_with_tangential_terms_is_a_bijection_on_its_valid_sets(
-    path, monkeypatch, rng
-):
+def test_folding_lens_with_tangential_terms_is_a_bijection_on_its_valid_sets(path, rng):
     """project and unproject invert each other on their valid sets (2-D Newton, the disc)."""
-    if path == "reference":
-        monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
     model = PinholeModel.from_intrinsics(
         600.0, 600.0, 639.5, 359.5, (-0.45, 0.08, 4e-3, -3e-3, 0.0, 0.0, 0.0, 0.0, 3e-3, 0, 2e-3, 0)
     )
@@ -506,9 +501,8 @@ def test_random_models_round_trip(nd, skew, rng):
     np.testing.assert_allclose(undistorted, normalized, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.skipif(not HAS_NUMBA, reason="needs numba")
 @pytest.mark.parametrize("nd", [4, 5, 8, 12, 14])
-def test_compiled_kernel_matches_the_reference(nd, rng, monkeypatch):
+def test_compiled_kernel_matches_the_reference(nd, rng):
     model, size = random_pinhole_model(rng, nd, skew=nd == 12)
     pixels = image_grid(size, 8.0, margin=200)
     fold = folding_lens()[0]
@@ -516,32 +510,70 @@ def test_compiled_kernel_matches_the_reference(nd, rng, monkeypatch):
         compiled = lens.unproject(px)
         distorted = rng.uniform(-1.5, 1.5, (500, 2))
         compiled_und = lens.undistort(distorted)
-        monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
-        reference = lens.unproject(px)
-        reference_und = lens.undistort(distorted)
-        monkeypatch.setattr(pinhole, "_USE_COMPILED", True)
+        with _compiled.references():
+            reference = lens.unproject(px)
+            reference_und = lens.undistort(distorted)
         for got, want in ((compiled, reference), (compiled_und, reference_und)):
             np.testing.assert_array_equal(got[1], want[1])
             np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-13)
 
 
+_SIMD_SCRIPT = """
+import sys
+import numpy as np
+from camgeo.testing.cameras import folding_lens, image_grid, random_pinhole_model
+from camgeo.testing.cameras import strong_rational_lens
+out = {}
+lenses = [strong_rational_lens(), folding_lens(), random_pinhole_model(7, 14, skew=True)]
+for i, (model, size) in enumerate(lenses):
+    out[f"rays{i}"], out[f"valid{i}"] = model.unproject(image_grid(size, 7.0, margin=60))
+    distorted = np.random.default_rng(i).uniform(-1.5, 1.5, (999, 2))
+    out[f"points{i}"], out[f"ok{i}"] = model.undistort(distorted)
+np.savez(sys.argv[1], **out)
+"""
+
+
+@pytest.mark.parametrize("level", ["sse2", "avx2"])
+def test_compiled_kernel_computes_the_same_bits_at_every_vector_width(level, tmp_path):
+    """The kernel's copies for SSE2, AVX2 and AVX-512 (cpp/camera/simd.h) agree to the bit."""
+    env = dict(os.environ, CAMGEO_SIMD=level)
+    root = str(Path(camgeo.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
+    path = tmp_path / "out.npz"
+    done = subprocess.run(
+        [sys.executable, "-c", _SIMD_SCRIPT, str(path)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    namespace = {}
+    here = tmp_path / "here.npz"
+    with mock.patch.object(sys, "argv", ["-c", str(here)]):
+        exec(_SIMD_SCRIPT, namespace)
+    other, ours = np.load(path), np.load(here)
+    assert sorted(other.files) == sorted(ours.files)
+    for name in ours.files:
+        np.testing.assert_array_equal(other[name], ours[name], err_msg=name)
+
+
 def test_uncertified_pixels_are_invalid_never_wrong(monkeypatch):
     """With the Newton iterations cut short, pixels are marked invalid, not returned wrong."""
-    monkeypatch.setattr(pinhole, "_USE_COMPILED", False)
     monkeypatch.setattr(pinhole, "_RADIAL_STEPS", 0)
     monkeypatch.setattr(pinhole, "_PLANE_STEPS", 0)
     monkeypatch.setattr(pinhole, "_BRACKET_STEPS", 0)
     monkeypatch.setattr(pinhole, "_DAMPED_STEPS", 0)
     for model, size in (strong_rational_lens(), folding_lens()):
         pixels = image_grid(size, 16.0)
-        rays, valid = model.unproject(pixels)
+        with _compiled.references():
+            rays, valid = model.unproject(pixels)
         assert valid.mean() < 0.2  # the table guess alone is not within the tolerance
         if valid.any():
             back, _ = model.project(rays[valid])
             assert np.abs(back - pixels[valid]).max() < 1e-9
 
 
-@pytest.mark.skipif(not HAS_NUMBA, reason="needs numba")
 def test_compiled_kernel_without_fallback_marks_invalid(monkeypatch):
     """The kernel's main pass alone: what it cannot certify near the fold is invalid."""
     monkeypatch.setattr(pinhole, "_BRACKET_STEPS", 0)
@@ -579,16 +611,13 @@ def test_batched_models_unproject_with_their_own_tables():
     params[2, 5] = 0.02  # k2
     model = PinholeModel(params)
     pixels = image_grid((1280, 720), 10.0, margin=30)
-    for use_compiled in (True, False):
-        pinhole._USE_COMPILED = use_compiled
-        try:
+    for context in (contextlib.nullcontext, _compiled.references):
+        with context():
             rays, valid = model.unproject(pixels)
             for b in range(3):
                 single_rays, single_valid = model[b].unproject(pixels)
                 np.testing.assert_array_equal(valid[b], single_valid)
                 np.testing.assert_allclose(rays[b], single_rays, rtol=0, atol=1e-14)
-        finally:
-            pinhole._USE_COMPILED = True
     assert len({int(v.sum()) for v in valid}) == 3
 
 

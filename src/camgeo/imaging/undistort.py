@@ -35,25 +35,23 @@ poses are known and share a centre).
 
 Speed. For an undistorted pinhole new camera (what undistortion asks for)
 and a NumPy source with OpenCV's distortion or the fisheye model, the map is
-computed by a compiled kernel (``_undistort_kernels.py``, numba, when it is
-installed) that needs no Newton iteration: the new camera's rays are
-``K'^-1 [u, v, 1]``, a separable grid without a rotation, and each costs one
-forward projection through the source lens. Every other case runs the
-array-API reference above (NumPy or torch, differentiable in torch), which
-the tests hold the kernel to.
+computed by a compiled kernel (C++, ``cpp/imaging/undistortion_maps.cpp``, its
+rows split across ``camgeo.set_num_threads`` threads) that needs no Newton
+iteration: the new camera's rays are ``K'^-1 [u, v, 1]``, a separable grid
+without a rotation, and each costs one forward projection through the source
+lens. Every other case runs the array-API reference above (NumPy or torch,
+differentiable in torch), which the tests hold the kernel to.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays, shape_text
 from camgeo.camera.camera import Camera
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
@@ -77,34 +75,11 @@ _SENTINEL = -16.0
 # only be the rounding of a composition of two poses that share a centre (relative
 # 1e-15 of the coordinates of cameras millions of units from the origin).
 _TRANSLATION_ATOL = {"float64": 1e-6, "float32": 1e-2}
-# Threads for the compiled map kernel (which releases the GIL), and the smallest
-# map split across them: below it a thread's start costs more than it saves.
-_THREADS = max(1, min(8, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1))
-_PARALLEL_MIN_PIXELS = 1 << 16
 # optimal_new_camera: a pixel on the source's border counts as usable when its ray
 # lies this far in front of the new camera's image plane (z of the unit ray).
 _MIN_Z = 1e-6
 # Bisection steps (on [0, 1]) of the border search and of the inner rectangle's shrink.
 _BISECTIONS = 48
-
-#: Serve NumPy maps with the compiled kernel where it applies (tests switch it off to
-#: compare with the array-API reference).
-_USE_COMPILED = True
-_POOL: list = []
-
-
-def _kernels():
-    """The compiled kernels module (imported on first use, as it compiles)."""
-    from camgeo.imaging import _undistort_kernels
-
-    return _undistort_kernels
-
-
-def _pool() -> ThreadPoolExecutor:
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="camgeo-maps"))
-    return _POOL[0]
-
 
 # The maps ------------------------------------------------------------------------------
 
@@ -388,94 +363,23 @@ def undistortion_maps(
 def _compiled_applies(camera: Camera, new_camera: Camera) -> bool:
     new_model, model = new_camera.model, camera.model
     return (
-        _USE_COMPILED
-        and isinstance(new_model, PinholeModel)
+        isinstance(new_model, PinholeModel)
         and new_model.num_distortion == 0
         and isinstance(model, PinholeModel | KannalaBrandtModel)
         and np.dtype(model.dtype) == np.float64
         and np.dtype(new_model.dtype) == np.float64
+        and _compiled.fast_path("imaging") is not None
     )
 
 
 def _compiled_maps(camera: Camera, new_camera: Camera, rotation) -> UndistortionMaps:
-    kernels = _kernels()
+    name, arguments = _map_kernel_arguments(camera, new_camera, rotation)
     width, height = new_camera.image_size
-    K_new = np.asarray(new_camera.model.K, dtype=np.float64)
-    fx_n, skew_n, cx_n = K_new[0, 0], K_new[0, 1], K_new[0, 2]
-    fy_n, cy_n = K_new[1, 1], K_new[1, 2]
-    # K'^-1 [u, v, 1]: y = (v - cy') / fy', x = (u - cx') / fx' - (skew' / fx') y.
-    a_u = (np.arange(width, dtype=np.float64) - cx_n) / fx_n
-    y_v = (np.arange(height, dtype=np.float64) - cy_n) / fy_n
-    skew_c = -skew_n / fx_n
-    has_rotation = rotation is not None
-    matrix = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
-    model = camera.model
-    params = np.asarray(model.params, dtype=np.float64)
-    K = np.asarray(model.K, dtype=np.float64)
-    intrinsics = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]])
-    source_size = np.asarray(camera.image_size, dtype=np.float64)
     map_x = np.empty((height, width), dtype=np.float32)
     map_y = np.empty((height, width), dtype=np.float32)
     valid = np.empty((height, width), dtype=bool)
     in_image = np.empty((height, width), dtype=bool)
-    if isinstance(model, PinholeModel):
-        nd = model.num_distortion
-        k = np.zeros(14)
-        k[:nd] = params[params.shape[-1] - nd :] if nd else ()
-        tilt = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 1.0])
-        if nd == 14:
-            cos_x, sin_x = math.cos(k[12]), math.sin(k[12])
-            cos_y, sin_y = math.cos(k[13]), math.sin(k[13])
-            tilt = np.array([cos_x, -sin_x * sin_y, cos_y, sin_y, -sin_x * cos_y, cos_x * cos_y])
-        flags = np.array([nd >= 8, nd >= 12, nd == 14])
-        radius = float(np.asarray(model.max_normalized_radius))
-        s_max = radius * radius if math.isfinite(radius) else math.inf
-
-        def rows(start, stop):
-            kernels.pinhole_rows(
-                start,
-                stop,
-                a_u,
-                y_v,
-                skew_c,
-                matrix,
-                has_rotation,
-                intrinsics,
-                k,
-                tilt,
-                flags,
-                s_max,
-                source_size,
-                map_x,
-                map_y,
-                valid,
-                in_image,
-            )
-
-    else:
-        k = np.asarray(params[-4:], dtype=np.float64)
-        theta_max = float(np.asarray(model.max_angle))
-
-        def rows(start, stop):
-            kernels.fisheye_rows(
-                start,
-                stop,
-                a_u,
-                y_v,
-                skew_c,
-                matrix,
-                has_rotation,
-                intrinsics,
-                k,
-                theta_max,
-                source_size,
-                map_x,
-                map_y,
-                valid,
-                in_image,
-            )
-
-    _run_rows(rows, height, width)
+    getattr(_compiled.core("imaging"), name)(*arguments, map_x, map_y, valid, in_image)
     return UndistortionMaps(
         map_x=map_x,
         map_y=map_y,
@@ -486,18 +390,40 @@ def _compiled_maps(camera: Camera, new_camera: Camera, rotation) -> Undistortion
     )
 
 
-def _run_rows(rows, height: int, width: int) -> None:
-    """``rows(start, stop)`` over ``[0, height)``, in bands on the thread pool when it pays."""
-    bands = _THREADS if height * width >= _PARALLEL_MIN_PIXELS else 1
-    if bands <= 1:
-        rows(0, height)
-        return
-    edges = [round(height * i / bands) for i in range(bands + 1)]
-    futures = [
-        _pool().submit(rows, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a
-    ]
-    for future in futures:
-        future.result()
+def _map_kernel_arguments(camera: Camera, new_camera: Camera, rotation) -> tuple[str, tuple]:
+    """The map kernel (``pinhole_map`` or ``fisheye_map``) and its arguments before the outputs."""
+    width, height = new_camera.image_size
+    K_new = np.asarray(new_camera.model.K, dtype=np.float64)
+    fx_n, skew_n, cx_n = K_new[0, 0], K_new[0, 1], K_new[0, 2]
+    fy_n, cy_n = K_new[1, 1], K_new[1, 2]
+    # K'^-1 [u, v, 1]: y = (v - cy') / fy', x = (u - cx') / fx' - (skew' / fx') y.
+    a_u = (np.arange(width, dtype=np.float64) - cx_n) / fx_n
+    y_v = (np.arange(height, dtype=np.float64) - cy_n) / fy_n
+    skew_c = float(-skew_n / fx_n)
+    has_rotation = rotation is not None
+    matrix = np.eye(3) if rotation is None else np.ascontiguousarray(rotation, dtype=np.float64)
+    model = camera.model
+    params = np.asarray(model.params, dtype=np.float64)
+    K = np.asarray(model.K, dtype=np.float64)
+    intrinsics = np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]])
+    source_size = np.asarray(camera.image_size, dtype=np.float64)
+    grid = (a_u, y_v, skew_c, matrix, has_rotation, intrinsics)
+    if isinstance(model, PinholeModel):
+        nd = model.num_distortion
+        k = np.zeros(14)
+        k[:nd] = params[params.shape[-1] - nd :] if nd else ()
+        tilt = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 1.0])
+        if nd == 14:
+            cos_x, sin_x = math.cos(k[12]), math.sin(k[12])
+            cos_y, sin_y = math.cos(k[13]), math.sin(k[13])
+            tilt = np.array([cos_x, -sin_x * sin_y, cos_y, sin_y, -sin_x * cos_y, cos_x * cos_y])
+        flags = np.array([nd >= 8, nd >= 12, nd == 14], dtype=bool)
+        radius = float(np.asarray(model.max_normalized_radius))
+        s_max = radius * radius if math.isfinite(radius) else math.inf
+        return "pinhole_map", (*grid, k, tilt, flags, s_max, source_size)
+    k = np.ascontiguousarray(params[-4:], dtype=np.float64)
+    theta_max = float(np.asarray(model.max_angle))
+    return "fisheye_map", (*grid, k, theta_max, source_size)
 
 
 def _reference_maps(xp, camera: Camera, new_camera: Camera, rotation) -> UndistortionMaps:

@@ -88,11 +88,11 @@ of a rational denominator), pixels are invalid too.
 Speed (NumPy). Large inputs are evaluated in blocks of 8192 points so that
 the temporaries stay in the cache and below the size at which every new
 array costs page faults (2-5 times faster than whole arrays, measured in
-``benchmarks/bench_cameras.py``). Where numba is installed, float64 NumPy
-inversions of unbatched models run a compiled kernel of the same algorithm
-(``_pinhole_kernels.py``: every point certified as in the reference, about
-5 times faster); the array-API code here stays the reference and the torch
-path, and the tests hold the two to the same answers.
+``benchmarks/bench_cameras.py``). Float64 NumPy inversions of unbatched models
+run a compiled kernel of the same algorithm (C++, ``cpp/camera/pinhole_inverse.cpp``:
+every point certified as in the reference, about 5 times faster); the array-API
+code here stays the reference and the torch path, and the tests hold the two to the
+same answers.
 
 Gradients (torch). The Newton iterations run without gradients; one more
 Newton step with gradients, ``p = p* - J^-1 (F(p*) - target)``, gives the
@@ -109,7 +109,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays
 from camgeo.camera.model import CameraModel
 from camgeo.camera.registry import register_model
@@ -995,18 +995,17 @@ class PinholeModel(CameraModel):
     def _compiled(self, xp, params) -> bool:
         """Whether the compiled kernel serves this call: NumPy, float64, one set of intrinsics."""
         return (
-            _USE_COMPILED
-            and xp is _backend.numpy_xp
+            xp is _backend.numpy_xp
             and self._num_distortion > 0
             and params.dtype == np.float64
             and not self.shape
-            and _kernels() is not None
+            and _compiled.fast_path("camera") is not None
         )
 
     def _invert_compiled(self, values, *, rays: bool):
-        kernels = _kernels()
+        kernels = _compiled.core("camera")
         if self._kernel_arguments is None:
-            self._kernel_arguments = kernels.arguments(
+            self._kernel_arguments = _kernel_arguments(
                 np.asarray(self._params, dtype=np.float64),
                 self._num_distortion,
                 self._has_skew,
@@ -1019,10 +1018,10 @@ class PinholeModel(CameraModel):
         valid = np.empty(flat.shape[0], dtype=bool)
         if rays:
             out = np.empty((flat.shape[0], 3))
-            kernels.unproject(flat, *arguments, out, valid)
+            kernels.pinhole_unproject(flat, *arguments, out, valid)
         else:
             out = np.empty((flat.shape[0], 2))
-            kernels.undistort(flat, *arguments[1:], out, valid)
+            kernels.pinhole_undistort(flat, *arguments[1:], out, valid)
         return out.reshape(values.shape[:-1] + out.shape[-1:]), valid.reshape(values.shape[:-1])
 
     def _solver_context(self, xp, params):
@@ -1076,23 +1075,42 @@ class PinholeModel(CameraModel):
         )
 
 
-# The compiled fast path (numba, optional) ----------------------------------------------
-
-#: Serve NumPy float64 inversions of unbatched models with the compiled kernel when numba is
-#: installed (tests switch it off to compare with the array-API reference).
-_USE_COMPILED = True
-_KERNELS: list = []
+# The compiled fast path (camgeo._core.camera, cpp/camera/pinhole_inverse.cpp) -------------
 
 
-def _kernels():
-    """The compiled kernels module, or None without numba (imported once, on first use)."""
-    if not _KERNELS:
-        try:
-            from camgeo.camera.models import _pinhole_kernels
-        except ImportError:
-            _pinhole_kernels = None
-        _KERNELS.append(_pinhole_kernels)
-    return _KERNELS[0]
+def _kernel_arguments(model_params: np.ndarray, nd: int, has_skew: bool, limits, tol, fallback):
+    """The kernels' parameter arrays for one unbatched model (float64).
+
+    ``(intrinsics, k, tilt, flags, limits, table, slope, fallback)``: intrinsics (5,) =
+    (fx, fy, cx, cy, skew); k (14,) the coefficients, absent ones zero (which leaves every
+    formula exact: ``+ 0``, ``* 1``); tilt (6,) the entries (a, b, c, d, e, g) of the tilt
+    matrix; flags (2,) bool = (has_tilt, radial_only); limits (4,) = (s_max, q_max,
+    q_scale, tol); the inverse-radial table and its slopes; the fallbacks' step counts.
+    """
+    offset = 5 if has_skew else 4
+    intrinsics = np.zeros(5)
+    intrinsics[:4] = model_params[:4]
+    if has_skew:
+        intrinsics[4] = model_params[4]
+    k = np.zeros(14)
+    k[:nd] = model_params[offset : offset + nd]
+    tilt = np.zeros(6)
+    if nd == 14:
+        cos_x, sin_x = math.cos(k[12]), math.sin(k[12])
+        cos_y, sin_y = math.cos(k[13]), math.sin(k[13])
+        tilt[:] = (cos_x, -sin_x * sin_y, cos_y, sin_y, -sin_x * cos_y, cos_x * cos_y)
+    flags = np.array([nd == 14, limits.radial_only], dtype=bool)
+    bounds = np.array([limits.s_max[0], limits.q_max[0], limits.q_scale[0], tol])
+    return (
+        intrinsics,
+        k,
+        tilt,
+        flags,
+        bounds,
+        np.ascontiguousarray(limits.table[0]),
+        np.ascontiguousarray(limits.slope[0]),
+        np.asarray(fallback, dtype=np.int64),
+    )
 
 
 # The solver (no gradients) ---------------------------------------------------------------

@@ -11,7 +11,7 @@ namespace {
 // Pinhole lens inversion ----------------------------------------------------------------
 
 // The lens of the kernels' parameter arrays
-// (pinhole._kernel_arguments builds them).
+// (pinhole._lens_arguments builds them).
 PinholeLens pinhole_lens(const CF64& k, const CF64& tilt, const CBool& flags, const CF64& limits,
                          const CF64& table, const CF64& slope, const CI64& fallback) {
   PinholeLens lens;

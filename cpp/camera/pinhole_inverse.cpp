@@ -391,26 +391,9 @@ CAMGEO_ALWAYS_INLINE void undistort_blocks(const PinholeLens& lens, const double
   }
 
 CAMGEO_PINHOLE_COPY(sse2, )
-#if CAMGEO_SIMD_DISPATCH
 CAMGEO_PINHOLE_COPY(avx2, CAMGEO_TARGET_AVX2)
 CAMGEO_PINHOLE_COPY(avx512, CAMGEO_TARGET_AVX512)
-#endif
 #undef CAMGEO_PINHOLE_COPY
-
-template <typename F>
-F widest(F sse2, [[maybe_unused]] F avx2, [[maybe_unused]] F avx512) {
-#if CAMGEO_SIMD_DISPATCH
-  switch (simd_level()) {
-    case Simd::avx512:
-      return avx512;
-    case Simd::avx2:
-      return avx2;
-    default:
-      break;
-  }
-#endif
-  return sse2;
-}
 
 std::int64_t block_count(std::int64_t n) { return (n + kBlock - 1) / kBlock; }
 
@@ -418,11 +401,7 @@ std::int64_t block_count(std::int64_t n) { return (n + kBlock - 1) / kBlock; }
 
 void pinhole_unproject(const PinholeLens& lens, const double* intrinsics, const double* pixels,
                        std::int64_t n, double* rays, bool* valid) {
-#if CAMGEO_SIMD_DISPATCH
-  const auto blocks = widest(&unproject_sse2, &unproject_avx2, &unproject_avx512);
-#else
-  const auto blocks = &unproject_sse2;
-#endif
+  const auto blocks = widest_copy(&unproject_sse2, &unproject_avx2, &unproject_avx512);
   parallel_for(block_count(n), kMinBlocksPerThread, [&](std::int64_t first, std::int64_t last) {
     blocks(lens, intrinsics, pixels, n, rays, valid, first, last);
   });
@@ -430,11 +409,7 @@ void pinhole_unproject(const PinholeLens& lens, const double* intrinsics, const 
 
 void pinhole_undistort(const PinholeLens& lens, const double* distorted, std::int64_t n,
                        double* normalized, bool* valid) {
-#if CAMGEO_SIMD_DISPATCH
-  const auto blocks = widest(&undistort_sse2, &undistort_avx2, &undistort_avx512);
-#else
-  const auto blocks = &undistort_sse2;
-#endif
+  const auto blocks = widest_copy(&undistort_sse2, &undistort_avx2, &undistort_avx512);
   parallel_for(block_count(n), kMinBlocksPerThread, [&](std::int64_t first, std::int64_t last) {
     blocks(lens, distorted, n, normalized, valid, first, last);
   });

@@ -17,7 +17,7 @@
 //
 // The same algorithm and arithmetic, in the same order, as the array-API reference
 // camgeo.camera.models.pinhole (_solve): tests/camera/test_pinhole.py holds the two to
-// the same masks and to 1e-13 (and to the numba kernel it replaced, to the bit). Points
+// the same masks and to 1e-13 (it matched the compiled kernel it replaced to the bit). Points
 // are inverted in blocks of 256 whose branch-free arithmetic loops GCC vectorizes, in one
 // copy per vector width (camera/simd.h); the table look-ups run in their own loops.
 // Blocks are split across camgeo's threads from 16384 points on.

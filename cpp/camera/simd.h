@@ -24,6 +24,19 @@ enum class Simd { sse2 = 0, avx2 = 1, avx512 = 2 };
 // The widest copy this CPU runs, capped by CAMGEO_SIMD (read once).
 Simd simd_level();
 
+// The copy of a kernel for simd_level().
+template <typename F>
+F widest_copy(F sse2, F avx2, F avx512) {
+  switch (simd_level()) {
+    case Simd::avx512:
+      return avx512;
+    case Simd::avx2:
+      return avx2;
+    default:
+      return sse2;
+  }
+}
+
 }  // namespace camgeo
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
@@ -31,7 +44,10 @@ Simd simd_level();
 #define CAMGEO_TARGET_AVX2 __attribute__((target("avx2")))
 #define CAMGEO_TARGET_AVX512 __attribute__((target("avx512f,prefer-vector-width=512")))
 #else
+// Without dispatch the wide copies compile as baseline code, and simd_level() is sse2.
 #define CAMGEO_SIMD_DISPATCH 0
+#define CAMGEO_TARGET_AVX2
+#define CAMGEO_TARGET_AVX512
 #endif
 
 // The loops of a kernel are inlined into each copy (which compiles them for its width).

@@ -168,38 +168,33 @@ using PinholeRows = void (*)(const MapGrid&, const Pinhole&, const MapOut&, std:
   }
 
 CAMGEO_MAP_COPY(sse2, )
-#if CAMGEO_SIMD_DISPATCH
 CAMGEO_MAP_COPY(avx2, CAMGEO_TARGET_AVX2)
 CAMGEO_MAP_COPY(avx512, CAMGEO_TARGET_AVX512)
-#endif
 #undef CAMGEO_MAP_COPY
 
 template <bool Rotate, bool Denominator, bool Prism, bool Tilt>
-PinholeRows pinhole_rows_for(Simd level) {
-#if CAMGEO_SIMD_DISPATCH
-  if (level == Simd::avx512) return &pinhole_rows_avx512<Rotate, Denominator, Prism, Tilt>;
-  if (level == Simd::avx2) return &pinhole_rows_avx2<Rotate, Denominator, Prism, Tilt>;
-#endif
-  (void)level;
-  return &pinhole_rows_sse2<Rotate, Denominator, Prism, Tilt>;
+PinholeRows pinhole_rows_for() {
+  return widest_copy(&pinhole_rows_sse2<Rotate, Denominator, Prism, Tilt>,
+                     &pinhole_rows_avx2<Rotate, Denominator, Prism, Tilt>,
+                     &pinhole_rows_avx512<Rotate, Denominator, Prism, Tilt>);
 }
 
 template <bool Rotate, bool Denominator, bool Prism>
-PinholeRows pinhole_rows_for(Simd level, bool tilt) {
-  return tilt ? pinhole_rows_for<Rotate, Denominator, Prism, true>(level)
-              : pinhole_rows_for<Rotate, Denominator, Prism, false>(level);
+PinholeRows pinhole_rows_for(bool tilt) {
+  return tilt ? pinhole_rows_for<Rotate, Denominator, Prism, true>()
+              : pinhole_rows_for<Rotate, Denominator, Prism, false>();
 }
 
 template <bool Rotate, bool Denominator>
-PinholeRows pinhole_rows_for(Simd level, bool prism, bool tilt) {
-  return prism ? pinhole_rows_for<Rotate, Denominator, true>(level, tilt)
-               : pinhole_rows_for<Rotate, Denominator, false>(level, tilt);
+PinholeRows pinhole_rows_for(bool prism, bool tilt) {
+  return prism ? pinhole_rows_for<Rotate, Denominator, true>(tilt)
+               : pinhole_rows_for<Rotate, Denominator, false>(tilt);
 }
 
 template <bool Rotate>
-PinholeRows pinhole_rows_for(Simd level, bool denominator, bool prism, bool tilt) {
-  return denominator ? pinhole_rows_for<Rotate, true>(level, prism, tilt)
-                     : pinhole_rows_for<Rotate, false>(level, prism, tilt);
+PinholeRows pinhole_rows_for(bool denominator, bool prism, bool tilt) {
+  return denominator ? pinhole_rows_for<Rotate, true>(prism, tilt)
+                     : pinhole_rows_for<Rotate, false>(prism, tilt);
 }
 
 // Columns col0 .. col0 + m of a row through the fisheye projection, in loops GCC
@@ -279,20 +274,9 @@ using FisheyeRows = void (*)(const MapGrid&, const double*, double, const MapOut
   }
 
 CAMGEO_FISHEYE_COPY(sse2, )
-#if CAMGEO_SIMD_DISPATCH
 CAMGEO_FISHEYE_COPY(avx2, CAMGEO_TARGET_AVX2)
 CAMGEO_FISHEYE_COPY(avx512, CAMGEO_TARGET_AVX512)
-#endif
 #undef CAMGEO_FISHEYE_COPY
-
-FisheyeRows fisheye_rows_for(Simd level) {
-#if CAMGEO_SIMD_DISPATCH
-  if (level == Simd::avx512) return &fisheye_rows_avx512;
-  if (level == Simd::avx2) return &fisheye_rows_avx2;
-#endif
-  (void)level;
-  return &fisheye_rows_sse2;
-}
 
 std::int64_t min_rows_per_thread(std::int64_t width) {
   return std::max<std::int64_t>(1, kMinPixelsPerThread / std::max<std::int64_t>(1, width));
@@ -322,17 +306,16 @@ void pinhole_map(const MapGrid& grid, const double* k, const double* tilt, bool 
   p.te = tilt[4];
   p.tg = tilt[5];
   p.s_max = s_max;
-  const Simd level = simd_level();
   const PinholeRows rows =
-      grid.rotation != nullptr
-          ? pinhole_rows_for<true>(level, has_denominator, has_prism, has_tilt)
-          : pinhole_rows_for<false>(level, has_denominator, has_prism, has_tilt);
+      grid.rotation != nullptr ? pinhole_rows_for<true>(has_denominator, has_prism, has_tilt)
+                               : pinhole_rows_for<false>(has_denominator, has_prism, has_tilt);
   parallel_for(grid.height, min_rows_per_thread(grid.width),
                [&](std::int64_t first, std::int64_t last) { rows(grid, p, out, first, last); });
 }
 
 void fisheye_map(const MapGrid& grid, const double* k, double theta_max, const MapOut& out) {
-  const FisheyeRows rows = fisheye_rows_for(simd_level());
+  const FisheyeRows rows =
+      widest_copy(&fisheye_rows_sse2, &fisheye_rows_avx2, &fisheye_rows_avx512);
   parallel_for(grid.height, min_rows_per_thread(grid.width),
                [&](std::int64_t first, std::int64_t last) {
                  rows(grid, k, theta_max, out, first, last);

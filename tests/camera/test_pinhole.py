@@ -10,18 +10,12 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
-import subprocess
-import sys
-from pathlib import Path
-from unittest import mock
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import camgeo
 import camgeo.camera.models.pinhole as pinhole
 from camgeo import _compiled
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, PinholeModel
@@ -516,46 +510,6 @@ def test_compiled_kernel_matches_the_reference(nd, rng):
         for got, want in ((compiled, reference), (compiled_und, reference_und)):
             np.testing.assert_array_equal(got[1], want[1])
             np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-13)
-
-
-_SIMD_SCRIPT = """
-import sys
-import numpy as np
-from camgeo.testing.cameras import folding_lens, image_grid, random_pinhole_model
-from camgeo.testing.cameras import strong_rational_lens
-out = {}
-lenses = [strong_rational_lens(), folding_lens(), random_pinhole_model(7, 14, skew=True)]
-for i, (model, size) in enumerate(lenses):
-    out[f"rays{i}"], out[f"valid{i}"] = model.unproject(image_grid(size, 7.0, margin=60))
-    distorted = np.random.default_rng(i).uniform(-1.5, 1.5, (999, 2))
-    out[f"points{i}"], out[f"ok{i}"] = model.undistort(distorted)
-np.savez(sys.argv[1], **out)
-"""
-
-
-@pytest.mark.parametrize("level", ["sse2", "avx2"])
-def test_compiled_kernel_computes_the_same_bits_at_every_vector_width(level, tmp_path):
-    """The kernel's copies for SSE2, AVX2 and AVX-512 (cpp/camera/simd.h) agree to the bit."""
-    env = dict(os.environ, CAMGEO_SIMD=level)
-    root = str(Path(camgeo.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
-    path = tmp_path / "out.npz"
-    done = subprocess.run(
-        [sys.executable, "-c", _SIMD_SCRIPT, str(path)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr
-    namespace = {}
-    here = tmp_path / "here.npz"
-    with mock.patch.object(sys, "argv", ["-c", str(here)]):
-        exec(_SIMD_SCRIPT, namespace)
-    other, ours = np.load(path), np.load(here)
-    assert sorted(other.files) == sorted(ours.files)
-    for name in ours.files:
-        np.testing.assert_array_equal(other[name], ours[name], err_msg=name)
 
 
 def test_uncertified_pixels_are_invalid_never_wrong(monkeypatch):

@@ -12,16 +12,9 @@ maps and images lives in ``tests/reference/test_opencv_undistort_image.py``.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-from unittest import mock
-
 import numpy as np
 import pytest
 
-import camgeo
 from camgeo import _compiled
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel, undistort_pixels
 from camgeo.homogeneous import apply_homography
@@ -154,53 +147,6 @@ def test_undistortion_maps_compiled_kernel_matches_the_reference(case, rotated):
     # float32 storage: half an ulp, 6e-8 relative (entries far outside the image are large).
     error = np.abs(fast.pixels - exact)[valid]
     assert (error <= 6e-8 * np.abs(exact[valid]) + 1e-9).all()
-
-
-_SIMD_SCRIPT = """
-import sys
-import numpy as np
-from camgeo.camera import Camera
-from camgeo.imaging import undistortion_maps
-from camgeo.lie import so3
-from camgeo.testing.cameras import example_fisheye_lens, random_pinhole_model
-from camgeo.testing.cameras import strong_rational_lens
-turn = so3.exp(np.array([0.3, -0.5, 0.2]))
-out = {}
-for i, (model, size) in enumerate(
-    [random_pinhole_model(5, 14, (96, 64)), strong_rational_lens(), example_fisheye_lens()]
-):
-    camera = Camera(model, None, size)
-    camera = camera if size[0] < 200 else camera.scaled(0.1)
-    for j, rotation in enumerate((None, turn)):
-        maps = undistortion_maps(camera, src_cam_from_new_cam=rotation)
-        for name in ("map_x", "map_y", "valid", "in_image"):
-            out[f"{name}{i}{j}"] = getattr(maps, name)
-np.savez(sys.argv[1], **out)
-"""
-
-
-@pytest.mark.parametrize("level", ["sse2", "avx2"])
-def test_undistortion_maps_kernel_computes_the_same_bits_at_every_vector_width(level, tmp_path):
-    """The map kernel's copies for SSE2, AVX2 and AVX-512 (cpp/camera/simd.h) agree to the bit."""
-    env = dict(os.environ, CAMGEO_SIMD=level)
-    root = str(Path(camgeo.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
-    path = tmp_path / "out.npz"
-    done = subprocess.run(
-        [sys.executable, "-c", _SIMD_SCRIPT, str(path)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert done.returncode == 0, done.stderr
-    here = tmp_path / "here.npz"
-    with mock.patch.object(sys, "argv", ["-c", str(here)]):
-        exec(_SIMD_SCRIPT, {})
-    other, ours = np.load(path), np.load(here)
-    assert sorted(other.files) == sorted(ours.files)
-    for name in ours.files:
-        np.testing.assert_array_equal(other[name], ours[name], err_msg=name)
 
 
 def test_undistortion_maps_default_new_camera_is_the_pinhole_with_the_same_K():

@@ -952,7 +952,7 @@ class PinholeModel(CameraModel):
     # Unprojection --------------------------------------------------------------------
 
     def _unproject(self, xp, pixels, params):
-        if self._compiled(xp, params):
+        if self._kernel_serves(xp, params):
             return self._invert_compiled(pixels, rays=True)
         t = self._terms(xp, params)
         context = self._solver_context(xp, params)
@@ -975,7 +975,7 @@ class PinholeModel(CameraModel):
         return _blocked(xp, block, pixels, params, ((3,), ()), (pixels.dtype, bool))
 
     def _undistort(self, xp, distorted, params):
-        if self._compiled(xp, params):
+        if self._kernel_serves(xp, params):
             return self._invert_compiled(distorted, rays=False)
         t = self._terms(xp, params)
         context = self._solver_context(xp, params)
@@ -992,7 +992,7 @@ class PinholeModel(CameraModel):
 
         return _blocked(xp, block, distorted, params, ((2,), ()), (distorted.dtype, bool))
 
-    def _compiled(self, xp, params) -> bool:
+    def _kernel_serves(self, xp, params) -> bool:
         """Whether the compiled kernel serves this call: NumPy, float64, one set of intrinsics."""
         return (
             xp is _backend.numpy_xp
@@ -1005,7 +1005,7 @@ class PinholeModel(CameraModel):
     def _invert_compiled(self, values, *, rays: bool):
         kernels = _compiled.core("camera")
         if self._kernel_arguments is None:
-            self._kernel_arguments = _kernel_arguments(
+            self._kernel_arguments = _lens_arguments(
                 np.asarray(self._params, dtype=np.float64),
                 self._num_distortion,
                 self._has_skew,
@@ -1078,7 +1078,7 @@ class PinholeModel(CameraModel):
 # The compiled fast path (camgeo._core.camera, cpp/camera/pinhole_inverse.cpp) -------------
 
 
-def _kernel_arguments(model_params: np.ndarray, nd: int, has_skew: bool, limits, tol, fallback):
+def _lens_arguments(model_params: np.ndarray, nd: int, has_skew: bool, limits, tol, fallback):
     """The kernels' parameter arrays for one unbatched model (float64).
 
     ``(intrinsics, k, tilt, flags, limits, table, slope, fallback)``: intrinsics (5,) =

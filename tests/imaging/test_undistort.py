@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from camgeo import _compiled
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel, undistort_pixels
 from camgeo.homogeneous import apply_homography
 from camgeo.imaging import (
@@ -28,7 +29,6 @@ from camgeo.imaging import (
     undistortion_maps,
     warp_image_inverse,
 )
-from camgeo.imaging import undistort as undistort_module
 from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
 from camgeo.testing import look_at
@@ -70,9 +70,8 @@ def exact_source_pixels(camera, new_camera, src_cam_from_new_cam=None):
     return pixels.reshape(height, width, 2), (valid & valid_src).reshape(height, width)
 
 
-def reference_maps(monkeypatch, *args, **kwargs) -> UndistortionMaps:
-    with monkeypatch.context() as patch:
-        patch.setattr(undistort_module, "_USE_COMPILED", False)
+def reference_maps(*args, **kwargs) -> UndistortionMaps:
+    with _compiled.references():
         return undistortion_maps(*args, **kwargs)
 
 
@@ -125,8 +124,7 @@ KERNEL_CASES = {
 
 @pytest.mark.parametrize("case", sorted(KERNEL_CASES))
 @pytest.mark.parametrize("rotated", [False, True])
-def test_undistortion_maps_compiled_kernel_matches_the_reference(case, rotated, monkeypatch):
-    pytest.importorskip("numba")
+def test_undistortion_maps_compiled_kernel_matches_the_reference(case, rotated):
     camera = KERNEL_CASES[case]()
     width, height = camera.image_size
     # A new camera with skew and an off-centre principal point, wider than the source.
@@ -135,7 +133,7 @@ def test_undistortion_maps_compiled_kernel_matches_the_reference(case, rotated, 
     )
     turn = rotation([0.3, -0.5, 0.2]) if rotated else None
     fast = undistortion_maps(camera, new_camera, src_cam_from_new_cam=turn)
-    slow = reference_maps(monkeypatch, camera, new_camera, src_cam_from_new_cam=turn)
+    slow = reference_maps(camera, new_camera, src_cam_from_new_cam=turn)
     assert fast.map_x.dtype == np.float32 and fast.map_x.shape == (height - 5, width + 7)
     np.testing.assert_array_equal(fast.valid, slow.valid)
     np.testing.assert_array_equal(fast.in_image, slow.in_image)

@@ -52,6 +52,13 @@ target_link_libraries(_core PRIVATE Threads::Threads)
 # Eigen asserts nothing in kernels the Python side has checked; IEEE arithmetic is kept
 # (no -ffast-math): kernels are held to their NumPy references to the last bits.
 target_compile_definitions(_core PRIVATE EIGEN_NO_DEBUG EIGEN_DONT_PARALLELIZE)
+# No contraction of a*b + c into FMA (GCC contracts by default wherever the target has FMA,
+# as the run-time AVX2/AVX-512 copies and -march=native do): the kernels keep the bits of
+# their references on every CPU. No errno from math functions: lets loops that call sqrt
+# vectorize, and changes no result.
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(_core PRIVATE -ffp-contract=off -fno-math-errno)
+endif()
 if(CAMGEO_NATIVE)
   target_compile_options(_core PRIVATE -march=native)
 endif()

@@ -7,19 +7,21 @@ import warnings
 import numpy as np
 import pytest
 
+from camgeo import _compiled
 from camgeo.alignment import align_points
 from camgeo.camera.camera import Camera
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie.se3 import Pose
 from camgeo.observations import Observations
-from camgeo.reconstruction import _bundle_kernels as kernels
 from camgeo.reconstruction.bundle import (
     _generic_reprojection,
     _kernel_params,
     bundle_adjust,
 )
 from camgeo.testing.bundle_scenes import make_bundle_scene
+
+kernels = _compiled.core("reconstruction")
 
 
 @pytest.fixture(scope="module")

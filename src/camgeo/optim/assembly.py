@@ -20,9 +20,11 @@ found once per solve (the *symbolic* phase); each iteration only fills in
 numbers. Memory grows as rows x t_k x t_l for the largest term.
 
 Groups of at least ``COMPILED_ROWS`` rows (a bundle adjustment's
-observations) take compiled loops instead (``_assembly_kernels.py``, numba):
+observations) take compiled loops instead (C++, ``cpp/optim/assembly_kernels.cpp``):
 each row's product goes straight into its block, without the batched
 temporaries, 5-10 times faster on 40,000 rows of 2 x 6 and 2 x 3 Jacobians.
+Inside ``with camgeo._compiled.references():`` a new assembly takes the NumPy
+path at every size (the reference the tests hold the kernels to).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 
+from camgeo import _compiled
 from camgeo.optim.linear import BlockLayout, NormalEquations, Pattern
 
 __all__ = ["Assembly"]
@@ -46,13 +49,11 @@ COMPILED_ROWS = 1024
 
 
 def _kernels():
-    from camgeo.optim import _assembly_kernels
-
-    return _assembly_kernels
+    return _compiled.core("optim")
 
 
 def _contiguous(array):
-    return array if array.flags.c_contiguous else np.ascontiguousarray(array)
+    return np.ascontiguousarray(array, dtype=np.float64)
 
 
 class _Reducer:
@@ -64,7 +65,9 @@ class _Reducer:
         first = slot_of_row[0]
         self.indicator = None
         self.row_slots = np.ascontiguousarray(slot_of_row, dtype=np.int64)
-        self.compiled = len(slot_of_row) >= COMPILED_ROWS
+        self.compiled = (
+            len(slot_of_row) >= COMPILED_ROWS and _compiled.fast_path("optim") is not None
+        )
         if np.all(slot_of_row == first):
             self.mode, self.slots = "sum", int(first)
             return
@@ -296,14 +299,17 @@ class Assembly:
             if not refs:
                 continue
             residuals, jacobians = outputs[refs[0].group]
-            product = np.zeros_like(residuals)
+            product = np.zeros(residuals.shape)
             for ref in refs:
                 jacobian = jacobians[ref.k]
                 if jacobian is None:
                     continue
                 if ref.reducer.compiled:
                     _kernels().accumulate_step(
-                        product, _contiguous(jacobian), _contiguous(parts[ref.family]), ref.index
+                        product,
+                        _contiguous(jacobian),
+                        _contiguous(parts[ref.family]),
+                        ref.reducer.row_slots,
                     )
                     continue
                 product += np.matmul(jacobian, parts[ref.family][ref.index][:, :, None])[:, :, 0]

@@ -16,8 +16,8 @@ densely (up to 250 cameras) or solved by block-Jacobi conjugate gradients,
 so that an iteration costs time linear in the observations.
 
 The residuals and their Jacobians (pose, point, intrinsics) of the pinhole
-family without skew or tilt come from one compiled pass
-(``_bundle_kernels.py``); other models (Kannala-Brandt, skew, tilt) use
+family without skew or tilt come from one compiled pass (C++,
+``cpp/reconstruction/pinhole_reprojection.cpp``); other models (Kannala-Brandt, skew, tilt) use
 their ``project_with_jacobians``.
 
 Gauge. Reprojection errors do not change under a similarity of the whole
@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from camgeo import _compiled
 from camgeo._backend import numpy_xp
 from camgeo._blas import SingleThreadedBlas
 from camgeo._validation import as_float_arrays, check_choice, check_positive
@@ -379,14 +380,12 @@ class _Residuals:
         m = len(self.cam)
         k = len(self.s.columns)
         if self.s.kernel:
-            from camgeo.reconstruction import _bundle_kernels as kernels
-
             residuals = np.empty((m, 2))
             d_pose = np.empty((m, 2, 6))
             d_point = np.empty((m, 2, 3))
             d_intrinsics = np.empty((m, 2, k))
-            kernels.pinhole_reprojection(
-                points,
+            _compiled.core("reconstruction").pinhole_reprojection(
+                np.ascontiguousarray(points, dtype=np.float64),
                 rotations,
                 translations,
                 _kernel_params(params),
@@ -429,13 +428,14 @@ def _project_all(structures, models_params, rotations, translations, points, cam
         if not len(rows):
             continue
         if _kernel_ready(template):
-            from camgeo.reconstruction import _bundle_kernels as kernels
-
             r = np.empty((len(rows), 2))
             depth = np.empty(len(rows))
-            kernels.pinhole_residuals_and_depths(
-                points, rotations, translations, _kernel_params(models_params), pt[rows],
-                cam[rows], pixels[rows], r, depth,
+            _compiled.core("reconstruction").pinhole_residuals_and_depths(
+                np.ascontiguousarray(points, dtype=np.float64),
+                np.ascontiguousarray(rotations, dtype=np.float64),
+                np.ascontiguousarray(translations, dtype=np.float64),
+                _kernel_params(models_params), pt[rows], cam[rows],
+                np.ascontiguousarray(pixels[rows], dtype=np.float64), r, depth,
             )  # fmt: skip
             ok = depth > 0
         else:

@@ -49,6 +49,42 @@ void symmetric_two_rows(double* target, const std::int64_t* slots, const double*
   }
 }
 
+template <int R, int T>
+void gradient_rows(double* target, const std::int64_t* slots, const double* jacobian,
+                   const double* residuals, std::int64_t m_rows, std::int64_t r_rt,
+                   std::int64_t t_rt) {
+  const std::int64_t r = R > 0 ? R : r_rt;
+  const std::int64_t t = T > 0 ? T : t_rt;
+  for (std::int64_t m = 0; m < m_rows; ++m) {
+    double* row = target + slots[m] * t;
+    const double* jm = jacobian + m * r * t;
+    const double* rm = residuals + m * r;
+    for (std::int64_t i = 0; i < t; ++i) {
+      double total = 0.0;
+      for (std::int64_t k = 0; k < r; ++k) total += jm[k * t + i] * rm[k];
+      row[i] += total;
+    }
+  }
+}
+
+template <int R, int T>
+void step_rows(double* product, const double* jacobian, const double* step,
+               const std::int64_t* index, std::int64_t m_rows, std::int64_t r_rt,
+               std::int64_t t_rt) {
+  const std::int64_t r = R > 0 ? R : r_rt;
+  const std::int64_t t = T > 0 ? T : t_rt;
+  for (std::int64_t m = 0; m < m_rows; ++m) {
+    const double* s = step + index[m] * t;
+    const double* jm = jacobian + m * r * t;
+    double* pm = product + m * r;
+    for (std::int64_t k = 0; k < r; ++k) {
+      double total = 0.0;
+      for (std::int64_t i = 0; i < t; ++i) total += jm[k * t + i] * s[i];
+      pm[k] += total;
+    }
+  }
+}
+
 }  // namespace
 
 void accumulate_products(double* target, const std::int64_t* slots, const double* x,
@@ -86,31 +122,18 @@ void accumulate_symmetric(double* target, const std::int64_t* slots, const doubl
 void accumulate_gradient(double* target, const std::int64_t* slots, const double* jacobian,
                          const double* residuals, std::int64_t m_rows, std::int64_t r,
                          std::int64_t t) {
-  for (std::int64_t m = 0; m < m_rows; ++m) {
-    double* row = target + slots[m] * t;
-    const double* jm = jacobian + m * r * t;
-    const double* rm = residuals + m * r;
-    for (std::int64_t i = 0; i < t; ++i) {
-      double total = 0.0;
-      for (std::int64_t k = 0; k < r; ++k) total += jm[k * t + i] * rm[k];
-      row[i] += total;
-    }
-  }
+  if (r == 2 && t == 6) return gradient_rows<2, 6>(target, slots, jacobian, residuals, m_rows, r, t);
+  if (r == 2 && t == 3) return gradient_rows<2, 3>(target, slots, jacobian, residuals, m_rows, r, t);
+  if (r == 2) return gradient_rows<2, 0>(target, slots, jacobian, residuals, m_rows, r, t);
+  gradient_rows<0, 0>(target, slots, jacobian, residuals, m_rows, r, t);
 }
 
 void accumulate_step(double* product, const double* jacobian, const double* step,
                      const std::int64_t* index, std::int64_t m_rows, std::int64_t r,
                      std::int64_t t) {
-  for (std::int64_t m = 0; m < m_rows; ++m) {
-    const double* s = step + index[m] * t;
-    const double* jm = jacobian + m * r * t;
-    double* pm = product + m * r;
-    for (std::int64_t k = 0; k < r; ++k) {
-      double total = 0.0;
-      for (std::int64_t i = 0; i < t; ++i) total += jm[k * t + i] * s[i];
-      pm[k] += total;
-    }
-  }
+  if (r == 2 && t == 6) return step_rows<2, 6>(product, jacobian, step, index, m_rows, r, t);
+  if (r == 2 && t == 3) return step_rows<2, 3>(product, jacobian, step, index, m_rows, r, t);
+  step_rows<0, 0>(product, jacobian, step, index, m_rows, r, t);
 }
 
 }  // namespace camgeo

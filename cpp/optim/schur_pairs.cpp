@@ -71,9 +71,9 @@ std::int64_t pair_records(const std::int64_t* ent_ptr, std::int64_t num_points,
 
 namespace {
 
-// Groups per thread at least: a group of a 20-camera batch sums ~150 records of 6 x 6
-// products (~10 µs), a thread start costs ~20 µs.
-constexpr std::int64_t kMinGroups = 8;
+// Products (records x block entries) per thread at least: ~1 ns each, a thread start
+// ~20 µs.
+constexpr double kMinProducts = 200000.0;
 
 // Rows p0 .. p0 + R - 1 of a block whose b side is 6 wide, over d_e = 3: the R x 6 sums
 // stay in registers (R = 3: 18 sums, nine SSE2 registers), each record read once per R
@@ -156,15 +156,45 @@ void pair_products(double* s_matrix, std::int64_t n, const std::int64_t* pair_pt
   const std::int64_t num_groups = batch_ptr[num_batches];
   std::int64_t size = 1;
   for (std::int64_t g = 0; g < 2 * num_groups; ++g) size = std::max(size, pair_dim[g]);
-  for (std::int64_t b = 0; b < num_batches; ++b) {
-    const std::int64_t first = batch_ptr[b];
-    parallel_for(batch_ptr[b + 1] - first, kMinGroups, [&](std::int64_t begin, std::int64_t end) {
-      std::vector<double> acc(static_cast<std::size_t>(size * size));
-      for (std::int64_t g = first + begin; g < first + end; ++g)
-        pair_block(s_matrix, n, g, pair_ptr, pair_col, pair_dim, rec_a, rec_b, t, w, de,
-                   num_rows, acc.data());
-    });
+  // The work of each row of S (the products of the groups whose block starts there).
+  std::vector<double> work(static_cast<std::size_t>(n) + 1, 0.0);
+  double total = 0.0;
+  for (std::int64_t g = 0; g < num_groups; ++g) {
+    const double products = static_cast<double>(pair_ptr[g + 1] - pair_ptr[g]) *
+                            static_cast<double>(pair_dim[2 * g] * pair_dim[2 * g + 1]);
+    work[pair_col[2 * g]] += products;
+    total += products;
   }
+  const std::int64_t threads = std::max<std::int64_t>(
+      1, std::min<std::int64_t>(num_threads(), static_cast<std::int64_t>(total / kMinProducts)));
+  std::vector<double> acc(static_cast<std::size_t>(size * size));
+  if (threads == 1) {
+    for (std::int64_t g = 0; g < num_groups; ++g)
+      pair_block(s_matrix, n, g, pair_ptr, pair_col, pair_dim, rec_a, rec_b, t, w, de,
+                 num_rows, acc.data());
+    return;
+  }
+  // Thread k owns a band of rows of S of about total / threads products, and runs the
+  // groups of its blocks in their order, batch by batch: a batch's rows of V stay in its
+  // core's cache while it sums them (bands claimed dynamically instead, each thread
+  // streaming all of V per band, measured 75 % more CPU time). Every group of a block of S
+  // belongs to the band of the block's first row.
+  std::vector<std::int64_t> owner_of_row(static_cast<std::size_t>(n));
+  double seen = 0.0;
+  for (std::int64_t row = 0; row < n; ++row) {
+    const auto owner = static_cast<std::int64_t>(seen / total * static_cast<double>(threads));
+    owner_of_row[row] = std::min(owner, threads - 1);
+    seen += work[row];
+  }
+  parallel_for(threads, 1, [&](std::int64_t begin, std::int64_t end) {
+    std::vector<double> band_acc(static_cast<std::size_t>(size * size));
+    for (std::int64_t g = 0; g < num_groups; ++g) {
+      const std::int64_t owner = owner_of_row[pair_col[2 * g]];
+      if (owner < begin || owner >= end) continue;
+      pair_block(s_matrix, n, g, pair_ptr, pair_col, pair_dim, rec_a, rec_b, t, w, de,
+                 num_rows, band_acc.data());
+    }
+  });
 }
 
 }  // namespace camgeo

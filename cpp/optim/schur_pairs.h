@@ -8,10 +8,10 @@
 // block pair) once per solve; pair_products sums each bucket and subtracts it from S once per
 // pair and batch, so that a batch's rows stay in the cache while S is written.
 //
-// Threads: the pairs of one batch are distinct blocks of S, shared out by parallel_for;
-// batches run one after the other. Each block of S is written by one thread, its sums in
-// the records' order, so the result does not depend on the thread count (and equals the
-// former numba kernel's, bit for bit).
+// Threads: each thread owns a band of rows of S (bands of about equal work, one
+// parallel_for for the whole product) and runs the groups of its blocks batch by batch.
+// Each block of S is written by one thread, its sums in the records' order, so the result
+// does not depend on the thread count (and equals the former numba kernel's, bit for bit).
 #pragma once
 
 #include <cstdint>
@@ -40,6 +40,7 @@ std::int64_t pair_records(const std::int64_t* ent_ptr, std::int64_t num_points,
 
 // S (n, n) row-major: S[a, b] -= sum over the group's records of t_a w_b^T, where t, w are
 // (de, num_rows) (both V for the Schur complement). Only the blocks a >= b are written.
+// batch_ptr[num_batches] is the number of groups.
 void pair_products(double* s_matrix, std::int64_t n, const std::int64_t* pair_ptr,
                    const std::int64_t* pair_col, const std::int64_t* pair_dim,
                    const std::int64_t* rec_a, const std::int64_t* rec_b,

@@ -12,8 +12,10 @@ namespace {
 // residual is huge but finite, so the optimizer rejects the step that put it there
 // instead of stopping on a NaN.
 constexpr double kMinDepth = 1e-12;
-// Observations per thread at least: one costs ~20 ns, a thread start ~20 µs.
-constexpr std::int64_t kMinChunk = 8192;
+// Observations per thread at least: one costs 25-50 ns, so that a chunk takes ~1 ms, well
+// above a thread start (~20 µs on an idle machine, up to milliseconds on a loaded one,
+// measured on the shared 2-core machine: 20 cameras x 5,000 points stay on one thread).
+constexpr std::int64_t kMinChunk = 32768;
 
 inline double safe_depth(double z) { return std::abs(z) < kMinDepth ? kMinDepth : z; }
 

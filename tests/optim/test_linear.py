@@ -3,6 +3,8 @@ sparse solvers, and a Schur-complement solver written against the plug-in interf
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -191,3 +193,39 @@ def test_a_family_named_twice_in_one_group_assembles_correctly():
     np.testing.assert_allclose(equations.gradient, jacobian.T @ residuals, atol=1e-12)
     result = solve_least_squares(problem, linear_solver="sparse")
     np.testing.assert_allclose(result.values["x"][:, 0], [0, 1, 2, 3], atol=1e-9)
+
+
+@pytest.mark.parametrize("poses", ["rvec", "se3"])
+def test_compiled_assembly_matches_the_numpy_reference(poses):
+    """Groups of COMPILED_ROWS rows and more take the C++ reductions; NumPy is the reference."""
+    from camgeo import _compiled
+    from camgeo.optim import assembly
+
+    problem = synthetic.bundle_adjustment_like(
+        3, num_cameras=12, num_points=400, views_per_point=4, poses=poses, loss="cauchy"
+    ).problem
+    assert problem.groups[0].num_rows >= assembly.COMPILED_ROWS
+    compiled = equations_at_start(problem)
+    with _compiled.references():
+        reference = equations_at_start(problem)
+    np.testing.assert_allclose(
+        compiled.dense(),
+        reference.dense(),
+        rtol=1e-12,
+        atol=1e-12 * np.abs(reference.dense()).max(),
+    )
+    np.testing.assert_allclose(
+        compiled.gradient,
+        reference.gradient,
+        rtol=1e-12,
+        atol=1e-12 * np.abs(reference.gradient).max(),
+    )
+    # The model curvature |J step|^2, through the C++ step products and through NumPy.
+    outputs, _ = _evaluate(problem, dict(problem.values), [g.num_rows for g in problem.groups])
+    whitened, _, _ = _whiten_all(problem, outputs)
+    step = np.random.default_rng(0).standard_normal(compiled.size)
+    curvatures = []
+    for use_references in (False, True):
+        with _compiled.references() if use_references else contextlib.nullcontext():
+            curvatures.append(_Compiled(problem, outputs).assembly.model_curvature(whitened, step))
+    assert curvatures[0] == pytest.approx(curvatures[1], rel=1e-12)

@@ -106,3 +106,61 @@ def test_schur_raises_linalg_error_on_a_singular_point_block(equations):
     # Undamped, the fixed points' blocks are zero: not positive definite.
     with pytest.raises(np.linalg.LinAlgError):
         schur.solve_schur(eq_bad)
+
+
+def test_schur_complement_equals_the_dense_elimination(equations):
+    """The C++ kernels (pair products, point inversions, gathered rows) against dense algebra."""
+    for eq in equations:
+        s_matrix, rhs, rest, _ = schur.schur_complement(eq, "points_world")
+        dense = eq.dense()
+        b = -eq.gradient
+        points = np.setdiff1d(np.arange(eq.size), rest)
+        h_rr = dense[np.ix_(rest, rest)]
+        h_re = dense[np.ix_(rest, points)]
+        h_ee = dense[np.ix_(points, points)]
+        expected = h_rr - h_re @ np.linalg.solve(h_ee, h_re.T)
+        expected_rhs = b[rest] - h_re @ np.linalg.solve(h_ee, b[points])
+        scale = np.abs(expected).max()
+        np.testing.assert_allclose(s_matrix, expected, rtol=1e-9, atol=1e-10 * scale)
+        np.testing.assert_allclose(
+            rhs, expected_rhs, rtol=1e-9, atol=1e-10 * np.abs(expected_rhs).max()
+        )
+
+
+@pytest.fixture(scope="module")
+def larger_equations():
+    # Enough products (~1.3 million) for the pair products to split across two threads.
+    scene = make_bundle_scene(5, num_cameras=12, num_points=1200)
+    return _captured(scene)[0]
+
+
+def test_schur_does_not_depend_on_the_thread_count(larger_equations):
+    """1 thread and 2 threads: the same bits (each block of S summed by one thread in order)."""
+    import camgeo
+
+    previous = camgeo.get_num_threads()
+    results = []
+    try:
+        for count in (1, 2):
+            camgeo.set_num_threads(count)
+            s_matrix, rhs, _, _ = schur.schur_complement(larger_equations, "points_world")
+            results.append((s_matrix, rhs, schur.solve_schur(larger_equations)))
+    finally:
+        camgeo.set_num_threads(previous)
+    for one, two in zip(*results, strict=True):
+        np.testing.assert_array_equal(one, two)
+
+
+def test_schur_iterative_does_not_depend_on_the_thread_count(larger_equations, monkeypatch):
+    import camgeo
+
+    monkeypatch.setattr(schur, "SCHUR_DENSE_LIMIT", 0)
+    previous = camgeo.get_num_threads()
+    steps = []
+    try:
+        for count in (1, 2):
+            camgeo.set_num_threads(count)
+            steps.append(schur.solve_schur(larger_equations))
+    finally:
+        camgeo.set_num_threads(previous)
+    np.testing.assert_array_equal(steps[0], steps[1])

@@ -416,3 +416,39 @@ def test_bundle_adjust_takes_a_batched_camera(scene):
         warnings.simplefilter("error")
         result = bundle_adjust(batched, scene.points_start, scene.observations)
     assert result.success and len(result.cameras) == 6
+
+
+def test_kernel_does_not_depend_on_the_thread_count():
+    """Observations split across threads (above 8,192 per thread): the same bits on 1 and 2."""
+    import camgeo
+
+    rng = np.random.default_rng(11)
+    model, poses, points, _, _, _ = _random_problem(rng, 8)
+    m = 40_000
+    point_idx = rng.integers(0, len(points), m)
+    image_idx = rng.integers(0, 3, m)
+    pixels = rng.uniform(0, 600, (m, 2))
+    params = _kernel_params(np.tile(np.asarray(model.params), (3, 1)))
+    rotations, translations = np.asarray(poses.rotation), np.asarray(poses.translation)
+    refined = np.array([kernels.TIED_F, 2, 4, 5, 8])
+    previous = camgeo.get_num_threads()
+    runs = []
+    try:
+        for count in (1, 2):
+            camgeo.set_num_threads(count)
+            out = [np.empty((m, 2)), np.empty((m, 2, 6)), np.empty((m, 2, 3)), np.empty((m, 2, 5))]
+            kernels.pinhole_reprojection(
+                points, rotations, translations, params, point_idx, image_idx, pixels, refined,
+                *out,
+            )  # fmt: skip
+            depths = np.empty(m)
+            kernels.pinhole_residuals_and_depths(
+                points, rotations, translations, params, point_idx, image_idx, pixels,
+                residuals := np.empty((m, 2)), depths,
+            )  # fmt: skip
+            runs.append([*out, residuals, depths])
+    finally:
+        camgeo.set_num_threads(previous)
+    for one, two in zip(*runs, strict=True):
+        np.testing.assert_array_equal(one, two)
+    np.testing.assert_allclose(runs[0][4], runs[0][0], rtol=1e-12, atol=1e-9)

@@ -40,9 +40,9 @@ import scipy.sparse
 from _harness import Row
 from scipy.optimize import least_squares
 
+from camgeo import _compiled
 from camgeo.lie import so3
 from camgeo.optim.schur import SingleThreadedBlas
-from camgeo.reconstruction import _bundle_kernels as kernels
 from camgeo.reconstruction.bundle import _kernel_params, bundle_adjust
 from camgeo.testing.bundle_scenes import make_bundle_scene, pycolmap_bundle_adjust
 from camgeo.testing.data import data_path, has_data
@@ -51,6 +51,8 @@ from camgeo.testing.data import data_path, has_data
 # BAL subset, where its lsmr steps converge slowly; on the full BAL problem it
 # would take minutes, beyond this benchmark's ~3-minute budget: skipped there.
 SCIPY_MAX_OBSERVATIONS = 500_000
+
+kernels = _compiled.core("reconstruction")
 
 
 def _interleaved(first, second, repeat: int) -> tuple[float, float]:
@@ -177,7 +179,7 @@ def _rows(label, size, cameras, points, observations, *, refine, quick, scipy_to
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # BAL's start has points behind cameras: masked
-        # Warm-up (numba's kernels load from their cache); it sets the repeats: 7 for
+        # Warm-up (imports, the first solve's set-up); it sets the repeats: 7 for
         # the sub-second solves, whose ratio the load moves most, fewer for long ones.
         warmup_s = camgeo()
         repeat = 1 if quick or warmup_s > 3.0 else (7 if warmup_s < 0.5 else 3)

@@ -19,23 +19,35 @@ constexpr std::int64_t kMinChunk = 32768;
 
 inline double safe_depth(double z) { return std::abs(z) < kMinDepth ? kMinDepth : z; }
 
+// Observation o's point in its camera, q = R X + t (depth: q_z before safe_depth), with its
+// camera's rotation (row-major) and parameters.
+struct CameraPoint {
+  const double* r;
+  const double* k;
+  double qx, qy, depth;
+};
+
+inline CameraPoint camera_point(const PinholeObservations& obs, std::int64_t o) {
+  const std::int64_t j = obs.point_idx[o];
+  const std::int64_t i = obs.image_idx[o];
+  const double* r = obs.rotations + 9 * i;
+  const double* t = obs.translations + 3 * i;
+  const double px = obs.points[3 * j];
+  const double py = obs.points[3 * j + 1];
+  const double pz = obs.points[3 * j + 2];
+  return {r, obs.params + 16 * i, r[0] * px + r[1] * py + r[2] * pz + t[0],
+          r[3] * px + r[4] * py + r[5] * pz + t[1], r[6] * px + r[7] * py + r[8] * pz + t[2]};
+}
+
 void residuals_range(const PinholeObservations& obs, double* out, double* depths,
                      std::int64_t begin, std::int64_t end) {
   for (std::int64_t o = begin; o < end; ++o) {
-    const std::int64_t j = obs.point_idx[o];
-    const std::int64_t i = obs.image_idx[o];
-    const double* r = obs.rotations + 9 * i;
-    const double* t = obs.translations + 3 * i;
-    const double px = obs.points[3 * j];
-    const double py = obs.points[3 * j + 1];
-    const double pz = obs.points[3 * j + 2];
-    const double qx = r[0] * px + r[1] * py + r[2] * pz + t[0];
-    const double qy = r[3] * px + r[4] * py + r[5] * pz + t[1];
-    const double depth = r[6] * px + r[7] * py + r[8] * pz + t[2];
+    const CameraPoint q = camera_point(obs, o);
+    const double* k = q.k;
+    const double depth = q.depth;
     const double qz = safe_depth(depth);
-    const double* k = obs.params + 16 * i;
-    const double x = qx / qz;
-    const double y = qy / qz;
+    const double x = q.qx / qz;
+    const double y = q.qy / qz;
     const double s = x * x + y * y;
     const double num = 1.0 + s * (k[4] + s * (k[5] + s * k[8]));
     const double den = 1.0 + s * (k[9] + s * (k[10] + s * k[11]));
@@ -61,17 +73,12 @@ void reprojection_range(const PinholeObservations& obs, const std::int64_t* refi
                         double* d_point, double* d_intrinsics, std::int64_t begin,
                         std::int64_t end) {
   for (std::int64_t o = begin; o < end; ++o) {
-    const std::int64_t j = obs.point_idx[o];
-    const std::int64_t i = obs.image_idx[o];
-    const double* r = obs.rotations + 9 * i;
-    const double* t = obs.translations + 3 * i;
-    const double px = obs.points[3 * j];
-    const double py = obs.points[3 * j + 1];
-    const double pz = obs.points[3 * j + 2];
-    const double qx = r[0] * px + r[1] * py + r[2] * pz + t[0];
-    const double qy = r[3] * px + r[4] * py + r[5] * pz + t[1];
-    const double qz = safe_depth(r[6] * px + r[7] * py + r[8] * pz + t[2]);
-    const double* k = obs.params + 16 * i;
+    const CameraPoint q = camera_point(obs, o);
+    const double* r = q.r;
+    const double* k = q.k;
+    const double qx = q.qx;
+    const double qy = q.qy;
+    const double qz = safe_depth(q.depth);
     const double fx = k[0], fy = k[1];
     const double k1 = k[4], k2 = k[5], p1 = k[6], p2 = k[7], k3 = k[8];
     const double k4 = k[9], k5 = k[10], k6 = k[11];

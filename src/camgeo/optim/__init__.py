@@ -72,7 +72,7 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # The Schur solver compiles numba kernels: imported on first use.
+    # The Schur solver imports scipy.linalg and scipy.sparse: imported on first use.
     if name == "solve_schur":
         from camgeo.optim.schur import solve_schur
 

@@ -382,7 +382,7 @@ def solve_sparse(equations: NormalEquations) -> np.ndarray:
 
 
 def _solve_schur(equations: NormalEquations) -> np.ndarray:
-    """``camgeo.optim.schur.solve_schur``, imported on first use (it compiles numba kernels)."""
+    """``camgeo.optim.schur.solve_schur``, imported on first use (it imports scipy.linalg)."""
     from camgeo.optim.schur import solve_schur
 
     return solve_schur(equations)

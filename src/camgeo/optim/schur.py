@@ -193,7 +193,7 @@ class _Structure:
         rest blocks (a >= b by column) seen together by a point of the batch,
         the first columns and dimensions of a and b, and for each such point the
         first rows of a and of b; ``batch_ptr`` delimits each batch's groups
-        (distinct pairs, which threads could sum at once). Built on first use, in linear time:
+        (distinct pairs). Built on first use, in linear time:
         ``sum_j k_j (k_j + 1) / 2`` records for k_j blocks per point.
         """
         if self._pairs is None:

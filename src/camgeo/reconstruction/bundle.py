@@ -17,8 +17,8 @@ so that an iteration costs time linear in the observations.
 
 The residuals and their Jacobians (pose, point, intrinsics) of the pinhole
 family without skew or tilt come from one compiled pass (C++,
-``cpp/reconstruction/pinhole_reprojection.cpp``); other models (Kannala-Brandt, skew, tilt) use
-their ``project_with_jacobians``.
+``cpp/reconstruction/pinhole_reprojection.cpp``); other models
+(Kannala-Brandt, skew, tilt) use their ``project_with_jacobians``.
 
 Gauge. Reprojection errors do not change under a similarity of the whole
 scene (7 freedoms). With ``gauge="auto"`` and nothing that fixes it (no
@@ -39,6 +39,9 @@ Threads. The solve runs NumPy's and SciPy's OpenBLAS on one thread
 (:class:`camgeo._blas.SingleThreadedBlas`, restored afterwards): its
 dense pieces are small and the heavy loops compiled, and OpenBLAS's worker
 threads spin on busy cores (measured: 4x slower solves on a loaded machine).
+The compiled kernels that split work (the Schur complement's pair products,
+and the reprojection, in chunks of 32,768 observations or more) run on
+``camgeo.set_num_threads`` threads; their results do not depend on the count.
 """
 
 from __future__ import annotations

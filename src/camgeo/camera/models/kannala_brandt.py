@@ -52,7 +52,7 @@ from typing import Any
 import array_api_compat
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays
 from camgeo.camera.model import CameraModel
 from camgeo.camera.registry import register_model
@@ -172,6 +172,20 @@ def _blocked(xp, block, data, params, trailing):
     )
 
 
+def _run(kernel, data, *shapes):
+    """``kernel(flat, out, valid, *more)`` on the points (..., N, D) of ``data``, flattened:
+    ``((out, valid, *more), finite)`` with ``out`` (..., N) + shapes[0], ``valid`` (..., N),
+    ``more`` (..., N) + shapes[1:], and whether the kernel found every input finite."""
+    batch = data.shape[:-1]
+    flat = np.ascontiguousarray(data.reshape(-1, data.shape[-1]))
+    count = flat.shape[0]
+    outputs = [np.empty((count,) + shape) for shape in shapes]
+    valid = np.empty(count, dtype=bool)
+    finite = kernel(flat, outputs[0], valid, *outputs[1:])
+    results = [output.reshape(batch + shape) for output, shape in zip(outputs, shapes, strict=True)]
+    return (results[0], valid.reshape(batch), *results[1:]), finite
+
+
 def _assemble(xp, shape, entries, like):
     """An array ``shape`` (..., R, C) of zeros with ``entries[(r, c)]`` (...) filled in.
 
@@ -269,13 +283,14 @@ class KannalaBrandtModel(CameraModel):
 
     name = "kannala_brandt"
 
-    __slots__ = ("_has_skew", "_limits_cache", "_inverse_cache")
+    __slots__ = ("_has_skew", "_limits_cache", "_inverse_cache", "_kernel_cache")
 
     def __init__(self, params: Any, *, skew: bool = False):
         super().__init__(params, self.param_names_for(skew=skew))
         self._has_skew = bool(skew)
         self._limits_cache = None
         self._inverse_cache = None
+        self._kernel_cache = None
 
     @staticmethod
     def param_names_for(*, skew: bool = False) -> tuple[str, ...]:
@@ -459,20 +474,120 @@ class KannalaBrandtModel(CameraModel):
 
     # The hooks: NumPy runs them over blocks of points ---------------------------------
 
+    # and the compiled kernels (cpp/camera/kannala_brandt.h) serve NumPy float64 calls on
+    # one set of intrinsics.
+
     def _project(self, xp, points, params):
+        kernel = self._kernel(xp, points)
+        if kernel is not None:
+            return _run(kernel.project, points, (2,))[0]
         return _blocked(xp, self._project_block, points, params, (1, 0))
 
     def _project_jacobians(self, xp, points, params):
+        kernel = self._kernel(xp, points)
+        if kernel is not None:
+            shapes = ((2,), (2, 3), (2, self.num_params))
+            return _run(kernel.project_jacobians, points, *shapes)[0]
         return _blocked(xp, self._project_jacobians_block, points, params, (1, 0, 2, 2))
 
     def _unproject(self, xp, pixels, params):
+        kernel = self._kernel(xp, pixels)
+        if kernel is not None:
+            return _run(kernel.unproject, pixels, (3,))[0]
         return _blocked(xp, self._unproject_block, pixels, params, (1, 0))
 
     def _distort(self, xp, normalized, params):
+        kernel = self._kernel(xp, normalized)
+        if kernel is not None:
+            return _run(kernel.distort, normalized, (2,))[0]
         return _blocked(xp, self._distort_block, normalized, params, (1, 0))
 
     def _undistort(self, xp, distorted, params):
+        kernel = self._kernel(xp, distorted)
+        if kernel is not None:
+            return _run(kernel.undistort, distorted, (2,))[0]
         return _blocked(xp, self._undistort_block, distorted, params, (1, 0))
+
+    def _kernel(self, xp, data):
+        """The compiled kernels of this model (``camgeo._core.camera.KannalaBrandt``, made
+        once) where they serve the call: float64 NumPy data and model, one set of
+        intrinsics (the array-API path takes torch, float32 and batched models); else None."""
+        params = self._params
+        if (
+            xp is not _backend.numpy_xp
+            or data.dtype != np.float64
+            or type(params) is not np.ndarray
+            or params.dtype != np.float64
+            or params.ndim != 1
+        ):
+            return None
+        core = _compiled.fast_path("camera")
+        if core is None:
+            return None
+        kernel = self._kernel_cache
+        if kernel is None:
+            theta_max, radius_max = self._limits_numpy()
+            kernel = core.KannalaBrandt(
+                np.ascontiguousarray(params),
+                float(theta_max),
+                float(radius_max),
+                _MAX_NEWTON_STEPS,
+                math.sqrt(float(np.finfo(np.float64).eps)),
+                _TABLE_SIZE,
+            )
+            self._kernel_cache = kernel
+        return kernel
+
+    # The public maps: a float64 NumPy array on the kernels' model goes to them directly,
+    # its shape checked here and its values by the kernel (which reports non-finite input);
+    # anything else, and any input they refuse, takes CameraModel's checked path (and its
+    # errors).
+
+    def _direct(self, name, data, width, check_finite, *shapes):
+        if (
+            type(data) is not np.ndarray
+            or data.dtype != np.float64
+            or data.ndim < 2
+            or data.shape[-1] != width
+            or data.shape[-2] == 0
+        ):
+            return None
+        kernel = self._kernel(_backend.numpy_xp, data)
+        if kernel is None:
+            return None
+        result, finite = _run(getattr(kernel, name), data, *shapes)
+        return result if finite or not check_finite else None
+
+    def project(self, points_cam: Any, *, check_finite: bool = True):
+        result = self._direct("project", points_cam, 3, check_finite, (2,))
+        if result is None:
+            return super().project(points_cam, check_finite=check_finite)
+        return result
+
+    def project_with_jacobians(self, points_cam: Any, *, check_finite: bool = True):
+        shapes = ((2,), (2, 3), (2, self.num_params))
+        result = self._direct("project_jacobians", points_cam, 3, check_finite, *shapes)
+        if result is None:
+            return super().project_with_jacobians(points_cam, check_finite=check_finite)
+        return result
+
+    def unproject(self, pixels: Any, *, check_finite: bool = True):
+        result = self._direct("unproject", pixels, 2, check_finite, (3,))
+        if result is None:
+            return super().unproject(pixels, check_finite=check_finite)
+        return result
+
+    def distort(self, normalized: Any, *, check_finite: bool = True):
+        result = self._direct("distort", normalized, 2, check_finite, (2,))
+        if result is None:
+            return super().distort(normalized, check_finite=check_finite)
+        return result
+
+    def undistort(self, distorted: Any, *, check_finite: bool = True):
+        result = self._direct("undistort", distorted, 2, check_finite, (2,))
+        if result is None:
+            return super().undistort(distorted, check_finite=check_finite)
+        return result
 
     # Projection -------------------------------------------------------------------
 
@@ -662,3 +777,9 @@ class KannalaBrandtModel(CameraModel):
         # more (not on the plane z = 1) is the distorted point itself.
         factor = xp.where(valid, _tanc(xp, xp.where(valid, w, xp.zeros_like(w))) * m, 1)
         return xp.stack([factor * xd, factor * yd], axis=-1), valid
+
+
+# The public maps above only route the call: their documentation is CameraModel's.
+for _name in ("project", "project_with_jacobians", "unproject", "distort", "undistort"):
+    getattr(KannalaBrandtModel, _name).__doc__ = getattr(CameraModel, _name).__doc__
+del _name

@@ -1,0 +1,421 @@
+#include "camera/kannala_brandt.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+
+#include "common/parallel.h"
+
+namespace camgeo {
+
+namespace {
+
+// Below this t^2 = (r / z)^2, theta / r and its derivative come from their series
+// (kannala_brandt._SERIES_T2); below this theta^2, sin, cos and tan over theta do
+// (_SERIES_THETA2).
+constexpr double kSeriesT2 = 1e-4;
+constexpr double kSeriesTheta2 = 1e-4;
+constexpr double kHalfPi = 1.5707963267948966;
+// Points per thread chunk: tens of microseconds of work, worth a thread start.
+constexpr std::int64_t kChunk = 16384;
+
+// Two lanes of doubles and their comparison masks (GCC / Clang vector extensions: SSE2
+// on x86-64, NEON on ARM), for the branch-free Newton iteration of the inverse.
+typedef double Pair __attribute__((vector_size(16)));
+typedef std::int64_t Mask __attribute__((vector_size(16)));
+
+inline Pair splat(double x) { return Pair{x, x}; }
+inline Pair select(Mask m, Pair a, Pair b) {
+  return reinterpret_cast<Pair>((reinterpret_cast<Mask>(a) & m) |
+                                (reinterpret_cast<Mask>(b) & ~m));
+}
+inline Pair magnitude(Pair x) {
+  const std::int64_t bits = 0x7fffffffffffffff;
+  return reinterpret_cast<Pair>(reinterpret_cast<Mask>(x) & Mask{bits, bits});
+}
+
+struct Poly {
+  double k1, k2, k3, k4;
+  // theta_d / theta = 1 + k1 w + k2 w^2 + k3 w^3 + k4 w^4 (w = theta^2).
+  template <typename T>
+  T value(T w) const {
+    return 1.0 + w * (k1 + w * (k2 + w * (k3 + w * k4)));
+  }
+  // Its derivative in w.
+  double dw(double w) const { return k1 + w * (2 * k2 + w * (3 * k3 + w * (4 * k4))); }
+  // d theta_d / d theta.
+  template <typename T>
+  T slope(T w) const {
+    return 1.0 + w * (3 * k1 + w * (5 * k2 + w * (7 * k3 + w * (9 * k4))));
+  }
+};
+
+// theta / r (q) and theta^2 (w) of a point, and with Jacobians dq / d(r^2), dw / d(r^2);
+// exact at r = 0 (series in u = r^2 / z^2 near the positive optical axis).
+template <bool kJacobians>
+inline void angles(double r2, double z, double z2, double* q, double* w, double* dq,
+                   double* dw) {
+  if (z > 0 && r2 < kSeriesT2 * z2) {
+    const double u = r2 / (z * z);
+    const double a = 1 - u * (1.0 / 3 - u * (1.0 / 5 - u / 7));  // atan(t) / t
+    *q = a / z;
+    *w = u * a * a;
+    if (kJacobians) {
+      const double da = -1.0 / 3 + u * (2.0 / 5 - u * (3.0 / 7));
+      *dq = da / (z * z * z);
+      *dw = (a * a + 2 * u * a * da) / (z * z);
+    }
+  } else {
+    const double r2_e = r2 == 0 ? 1.0 : r2;
+    const double r_e = std::sqrt(r2_e);
+    const double theta = std::atan2(r_e, z);
+    const double q_e = theta / r_e;
+    *q = q_e;
+    *w = theta * theta;
+    if (kJacobians) {
+      const double rho2_e = r2_e + z2;
+      *dq = (z / rho2_e - q_e) / (2 * r2_e);
+      *dw = q_e * z / rho2_e;
+    }
+  }
+}
+
+template <bool kJacobians>
+inline void project_point(const Poly& k, double theta_max2, double x, double y, double z,
+                          double* xd, double* yd, bool* valid, double* q_out, double* w_out,
+                          double* scale_out, double* scale_r2, double* scale_z) {
+  const double r2 = x * x + y * y;
+  const double z2 = z * z;
+  double q, w, dq = 0, dw = 0;
+  angles<kJacobians>(r2, z, z2, &q, &w, &dq, &dw);
+  const double poly = k.value(w);
+  const double scale = q * poly;
+  *xd = scale * x;
+  *yd = scale * y;
+  *valid = (w < theta_max2) && !(r2 == 0 && z <= 0);
+  if (kJacobians) {
+    double rho2 = r2 + z2;
+    rho2 = rho2 > 0 ? rho2 : 1.0;
+    *q_out = q;
+    *w_out = w;
+    *scale_out = scale;
+    *scale_r2 = dq * poly + q * k.dw(w) * dw;
+    *scale_z = -k.slope(w) / rho2;
+  }
+}
+
+// Runs body(begin, end) on chunks of [0, n) (camgeo::parallel_for); each returns the sum
+// of x - x over the inputs it read, 0 exactly when they are all finite (NaN otherwise).
+// True when every input was finite.
+template <typename Body>
+bool run_chunks(std::int64_t n, const Body& body) {
+  std::atomic<bool> finite{true};
+  parallel_for(n, kChunk, [&](std::int64_t begin, std::int64_t end) {
+    if (!(body(begin, end) == 0)) finite.store(false, std::memory_order_relaxed);
+  });
+  return finite.load(std::memory_order_relaxed);
+}
+
+}  // namespace
+
+KannalaBrandt::KannalaBrandt(const double* params, int num_params, double theta_max,
+                             double radius_max, int max_steps, double tolerance, int table_size)
+    : fx_(params[0]),
+      fy_(params[1]),
+      cx_(params[2]),
+      cy_(params[3]),
+      skew_(num_params == 9 ? params[4] : 0.0),
+      has_skew_(num_params == 9),
+      num_params_(num_params),
+      k1_(params[num_params - 4]),
+      k2_(params[num_params - 3]),
+      k3_(params[num_params - 2]),
+      k4_(params[num_params - 1]),
+      theta_max_(theta_max),
+      theta_max2_(theta_max * theta_max),
+      radius_max_(radius_max),
+      max_steps_(max_steps),
+      tolerance_(tolerance),
+      table_size_(table_size) {}
+
+bool KannalaBrandt::project(const double* points, std::int64_t n, double* pixels,
+                            bool* valid) const {
+  const Poly k{k1_, k2_, k3_, k4_};
+  return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
+    double probe = 0;
+    for (std::int64_t i = begin; i < end; ++i) {
+      const double* p = points + 3 * i;
+      probe += (p[0] - p[0]) + (p[1] - p[1]) + (p[2] - p[2]);
+      double xd, yd;
+      project_point<false>(k, theta_max2_, p[0], p[1], p[2], &xd, &yd, valid + i, nullptr,
+                           nullptr, nullptr, nullptr, nullptr);
+      pixels[2 * i] = has_skew_ ? fx_ * xd + skew_ * yd + cx_ : fx_ * xd + cx_;
+      pixels[2 * i + 1] = fy_ * yd + cy_;
+    }
+    return probe;
+  });
+}
+
+bool KannalaBrandt::project_jacobians(const double* points, std::int64_t n, double* pixels,
+                                      bool* valid, double* d_points, double* d_params) const {
+  const Poly k{k1_, k2_, k3_, k4_};
+  const int np = num_params_;
+  const int first = has_skew_ ? 5 : 4;
+  return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
+    double probe = 0;
+    for (std::int64_t i = begin; i < end; ++i) {
+      const double* p = points + 3 * i;
+      const double x = p[0], y = p[1], z = p[2];
+      probe += (x - x) + (y - y) + (z - z);
+      double xd, yd, q, w, scale, scale_r2, scale_z;
+      project_point<true>(k, theta_max2_, x, y, z, &xd, &yd, valid + i, &q, &w, &scale,
+                          &scale_r2, &scale_z);
+      pixels[2 * i] = has_skew_ ? fx_ * xd + skew_ * yd + cx_ : fx_ * xd + cx_;
+      pixels[2 * i + 1] = fy_ * yd + cy_;
+      // The distorted coordinates with respect to the point: scale = theta_d / r is a
+      // function of r^2 and z.
+      const double two_r2 = 2 * scale_r2;
+      const double dxd_dx = scale + two_r2 * x * x;
+      const double dxd_dy = two_r2 * x * y;
+      const double dyd_dy = scale + two_r2 * y * y;
+      const double dxd_dz = scale_z * x;
+      const double dyd_dz = scale_z * y;
+      double* dp = d_points + 6 * i;
+      if (has_skew_) {
+        dp[0] = fx_ * dxd_dx + skew_ * dxd_dy;
+        dp[1] = fx_ * dxd_dy + skew_ * dyd_dy;
+        dp[2] = fx_ * dxd_dz + skew_ * dyd_dz;
+      } else {
+        dp[0] = fx_ * dxd_dx;
+        dp[1] = fx_ * dxd_dy;
+        dp[2] = fx_ * dxd_dz;
+      }
+      dp[3] = fy_ * dxd_dy;
+      dp[4] = fy_ * dyd_dy;
+      dp[5] = fy_ * dyd_dz;
+      // With respect to the parameters: d(xd, yd) / dk_i = q w^i (x, y).
+      double* du = d_params + 2 * np * i;
+      double* dv = du + np;
+      du[0] = xd;
+      du[1] = 0.0;
+      du[2] = 1.0;
+      du[3] = 0.0;
+      dv[0] = 0.0;
+      dv[1] = yd;
+      dv[2] = 0.0;
+      dv[3] = 1.0;
+      if (has_skew_) {
+        du[4] = yd;
+        dv[4] = 0.0;
+      }
+      double qw = q;
+      for (int j = 0; j < 4; ++j) {
+        qw = qw * w;
+        du[first + j] = has_skew_ ? (fx_ * x + skew_ * y) * qw : fx_ * qw * x;
+        dv[first + j] = fy_ * qw * y;
+      }
+    }
+    return probe;
+  });
+}
+
+bool KannalaBrandt::distort(const double* normalized, std::int64_t n, double* distorted,
+                            bool* valid) const {
+  const Poly k{k1_, k2_, k3_, k4_};
+  return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
+    double probe = 0;
+    for (std::int64_t i = begin; i < end; ++i) {
+      const double a = normalized[2 * i], b = normalized[2 * i + 1];
+      probe += (a - a) + (b - b);
+      project_point<false>(k, theta_max2_, a, b, 1.0, distorted + 2 * i, distorted + 2 * i + 1,
+                           valid + i, nullptr, nullptr, nullptr, nullptr, nullptr);
+    }
+    return probe;
+  });
+}
+
+// theta in [0, theta_max] with theta_d(theta) = target, from the first guess theta, for
+// kLanes points at once where active: Newton inside the bracket [lo, hi] that shrinks
+// around the root (bisection where a step would leave it or the slope is not positive),
+// each point until its step is at most tolerance relative (kannala_brandt._invert_theta_d,
+// point by point). The lanes run in lockstep, a stopped lane frozen: the same result as
+// one point at a time, with kLanes independent chains for the processor to overlap.
+void KannalaBrandt::theta_of_radius(const double* target, double* theta, bool* active) const {
+  const Poly k{k1_, k2_, k3_, k4_};
+  // In pairs of lanes, branch-free: the sign of a residual is a coin toss that a
+  // branch would mispredict half the time.
+  constexpr int kPairs = kLanes / 2;
+  Pair t[kPairs], goal[kPairs], lo[kPairs], hi[kPairs];
+  Mask on[kPairs];  // all ones while a lane iterates, zero once it stopped
+  for (int p = 0; p < kPairs; ++p) {
+    goal[p] = Pair{target[2 * p], target[2 * p + 1]};
+    lo[p] = splat(0.0);
+    hi[p] = splat(theta_max_);
+    t[p] = Pair{std::min(std::max(theta[2 * p], 0.0), theta_max_),
+                std::min(std::max(theta[2 * p + 1], 0.0), theta_max_)};
+    on[p] = Mask{active[2 * p] ? -1 : 0, active[2 * p + 1] ? -1 : 0};
+  }
+  const Pair zero = splat(0.0), one = splat(1.0), two = splat(2.0), tolerance = splat(tolerance_);
+  for (int step = 0; step < max_steps_; ++step) {
+    Mask any = Mask{0, 0};
+    for (int p = 0; p < kPairs; ++p) {
+      const Pair x = t[p];
+      const Pair w = x * x;
+      const Pair residual = x * k.value(w) - goal[p];
+      const Pair slope = k.slope(w);
+      const Pair low = select(residual < zero, x, lo[p]);
+      const Pair high = select(residual > zero, x, hi[p]);
+      const Mask positive = slope > zero;
+      const Pair newton = x - residual / select(positive, slope, one);
+      const Mask outside = ~positive | (newton < low) | (newton > high);
+      const Pair next = select(outside, (low + high) / two, newton);
+      const Mask moving = magnitude(next - x) > tolerance * next;
+      t[p] = select(on[p], next, x);
+      lo[p] = select(on[p], low, lo[p]);
+      hi[p] = select(on[p], high, hi[p]);
+      on[p] = on[p] & moving;
+      any = any | on[p];
+    }
+    if (!(any[0] | any[1])) break;
+  }
+  for (int p = 0; p < kPairs; ++p) {
+    for (int j = 0; j < 2; ++j) {
+      theta[2 * p + j] = t[p][j];
+      active[2 * p + j] = on[p][j] != 0;
+    }
+  }
+}
+
+void KannalaBrandt::build_table() {
+  std::vector<double> table(static_cast<std::size_t>(table_size_) + kLanes);
+  const double spacing = 1.0 / (table_size_ - 1);
+  for (int j = 0; j < table_size_; j += kLanes) {
+    double target[kLanes];
+    bool active[kLanes];
+    for (int l = 0; l < kLanes; ++l) {
+      target[l] = j + l < table_size_ ? radius_max_ * ((j + l) * spacing) : 0.0;
+      table[j + l] = std::min(target[l], theta_max_);
+      active[l] = true;
+    }
+    theta_of_radius(target, table.data() + j, active);
+  }
+  table.resize(static_cast<std::size_t>(table_size_));
+  table[table_size_ - 1] = theta_max_;  // theta_d(theta_max) is a double root there
+  table_ = std::move(table);
+}
+
+// For kLanes distorted points (xd, yd): theta^2 (w), m = theta / theta_d, and whether
+// the distorted radius is below radius_max (if not, the placeholder m = theta_max /
+// theta_d: the angle theta_max in the point's direction).
+void KannalaBrandt::solve_angles(const double* xd, const double* yd, double* w, double* m,
+                                 bool* valid) const {
+  const Poly k{k1_, k2_, k3_, k4_};
+  const double step = radius_max_ / (table_size_ - 1);
+  const double last = static_cast<double>(table_size_ - 2);
+  double rd2[kLanes], radius[kLanes], theta[kLanes];
+  bool active[kLanes];
+  for (int l = 0; l < kLanes; ++l) {
+    rd2[l] = xd[l] * xd[l] + yd[l] * yd[l];
+    radius[l] = std::sqrt(rd2[l]);
+    valid[l] = radius[l] < radius_max_;
+    active[l] = valid[l];
+    // The first guess: the table of theta at radii uniform on [0, radius_max].
+    const double position = valid[l] ? radius[l] / step : 0.0;
+    const double index = std::min(std::max(std::floor(position), 0.0), last);
+    const double fraction = position - index;
+    const std::size_t at = static_cast<std::size_t>(index);
+    const double low = table_[at];
+    const double high = table_[at + 1];
+    theta[l] = low + fraction * (high - low);
+  }
+  theta_of_radius(radius, theta, active);
+  for (int l = 0; l < kLanes; ++l) {
+    // The last Newton step, on g(m) = m P(m^2 rd2) - 1 (no division by theta_d).
+    const double m0 = 1 / k.value(theta[l] * theta[l]);
+    const double w0 = m0 * m0 * rd2[l];
+    const double g = m0 * k.value(w0) - 1;
+    const double slope = k.slope(w0);
+    const double newton = m0 - g / (slope > 0 ? slope : 1.0);
+    m[l] = valid[l] ? newton : theta_max_ / radius[l];
+    w[l] = m[l] * m[l] * rd2[l];
+  }
+}
+
+bool KannalaBrandt::unproject(const double* pixels, std::int64_t n, double* rays,
+                              bool* valid) const {
+  return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
+    double probe = 0;
+    for (std::int64_t i0 = begin; i0 < end; i0 += kLanes) {
+      const int count = static_cast<int>(std::min<std::int64_t>(kLanes, end - i0));
+      double xd[kLanes], yd[kLanes], w[kLanes], m[kLanes];
+      bool ok[kLanes];
+      for (int l = 0; l < kLanes; ++l) {
+        const std::int64_t i = i0 + std::min(l, count - 1);  // short block: repeat the last
+        probe += (pixels[2 * i] - pixels[2 * i]) + (pixels[2 * i + 1] - pixels[2 * i + 1]);
+        yd[l] = (pixels[2 * i + 1] - cy_) / fy_;
+        xd[l] = has_skew_ ? (pixels[2 * i] - cx_ - skew_ * yd[l]) / fx_
+                          : (pixels[2 * i] - cx_) / fx_;
+      }
+      solve_angles(xd, yd, w, m, ok);
+      for (int l = 0; l < count; ++l) {
+        double sinc, cos_theta;
+        if (w[l] < kSeriesTheta2) {
+          sinc = 1 - w[l] / 6 * (1 - w[l] / 20 * (1 - w[l] / 42));
+          cos_theta = 1 - w[l] / 2 * (1 - w[l] / 12 * (1 - w[l] / 30));
+        } else {
+          const double theta = std::sqrt(w[l]);
+          sinc = std::sin(theta) / theta;
+          cos_theta = std::cos(theta);
+        }
+        const double factor = sinc * m[l];  // sin(theta) / theta_d
+        const std::int64_t i = i0 + l;
+        rays[3 * i] = factor * xd[l];
+        rays[3 * i + 1] = factor * yd[l];
+        rays[3 * i + 2] = cos_theta;
+        valid[i] = ok[l];
+      }
+    }
+    return probe;
+  });
+}
+
+bool KannalaBrandt::undistort(const double* distorted, std::int64_t n, double* normalized,
+                              bool* valid) const {
+  return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
+    double probe = 0;
+    for (std::int64_t i0 = begin; i0 < end; i0 += kLanes) {
+      const int count = static_cast<int>(std::min<std::int64_t>(kLanes, end - i0));
+      double xd[kLanes], yd[kLanes], w[kLanes], m[kLanes];
+      bool ok[kLanes];
+      for (int l = 0; l < kLanes; ++l) {
+        const std::int64_t i = i0 + std::min(l, count - 1);
+        xd[l] = distorted[2 * i];
+        yd[l] = distorted[2 * i + 1];
+        probe += (xd[l] - xd[l]) + (yd[l] - yd[l]);
+      }
+      solve_angles(xd, yd, w, m, ok);
+      for (int l = 0; l < count; ++l) {
+        const bool in_plane = ok[l] && w[l] < kHalfPi * kHalfPi;
+        // tan(theta) / theta_d; directions at 90 degrees or more keep the distorted point.
+        double factor = 1.0;
+        if (in_plane) {
+          double tanc;
+          if (w[l] < kSeriesTheta2) {
+            tanc = 1 + w[l] * (1.0 / 3 + w[l] * (2.0 / 15 + w[l] * (17.0 / 315)));
+          } else {
+            const double theta = std::sqrt(w[l]);
+            tanc = std::tan(theta) / theta;
+          }
+          factor = tanc * m[l];
+        }
+        const std::int64_t i = i0 + l;
+        normalized[2 * i] = factor * xd[l];
+        normalized[2 * i + 1] = factor * yd[l];
+        valid[i] = in_plane;
+      }
+    }
+    return probe;
+  });
+}
+
+}  // namespace camgeo

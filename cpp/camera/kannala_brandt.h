@@ -1,0 +1,80 @@
+// The Kannala-Brandt fisheye model (OpenCV's cv::fisheye, COLMAP's OPENCV_FISHEYE):
+// projection with its Jacobians, and its inverse.
+//
+// Solves, for a point (x, y, z) in the camera frame:
+//     theta = atan2(r, z), r = |(x, y)|,  theta_d = theta (1 + k1 theta^2 + ... + k4 theta^8),
+//     (xd, yd) = theta_d / r (x, y),  u = fx xd + skew yd + cx,  v = fy yd + cy;
+// and, for a pixel, the unit ray whose projection it is: theta in [0, theta_max) with
+// theta_d(theta) = |(xd, yd)| by Newton kept inside a bracket (bisection where a step
+// would leave it), from a first guess interpolated in a table of the inverse, then one
+// Newton step on m = theta / theta_d.
+// J. Kannala and S. S. Brandt, "A generic camera model and calibration method for
+// conventional, wide-angle, and fish-eye lenses", IEEE TPAMI 28(8), 2006.
+//
+// The same formulas, in the same order, as camgeo.camera.models.kannala_brandt's
+// array-API path (its module docstring has the numerics: the series near the optical
+// axis, the validity rules): the closed forms agree to the last bits of the math
+// library's atan2 / sin / cos / tan, the inverse to rounding (each point stops its
+// iteration on its own, not with its block).
+//
+// Preconditions (the Python side checks them): finite inputs, fx, fy > 0; theta_max is
+// the first root of d theta_d / d theta in (0, pi] (pi when none) and radius_max =
+// theta_d(theta_max) > 0, as KannalaBrandtModel.max_angle / max_distorted_radius.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace camgeo {
+
+class KannalaBrandt {
+ public:
+  // params: fx, fy, cx, cy, [skew,] k1, k2, k3, k4 (num_params 8, or 9 with skew).
+  // max_steps, tolerance: the Newton iteration's step limit and relative stopping step;
+  // table_size >= 2: entries of the table of first guesses (built by build_table).
+  KannalaBrandt(const double* params, int num_params, double theta_max, double radius_max,
+                int max_steps, double tolerance, int table_size);
+
+  // Each map returns whether every input value was finite (the outputs of a non-finite
+  // input are meaningless but finite inputs elsewhere are unaffected).
+  //
+  // points (n, 3) -> pixels (n, 2), valid (n); with Jacobians also d_points (n, 2, 3)
+  // and d_params (n, 2, num_params), row-major.
+  bool project(const double* points, std::int64_t n, double* pixels, bool* valid) const;
+  bool project_jacobians(const double* points, std::int64_t n, double* pixels, bool* valid,
+                         double* d_points, double* d_params) const;
+  // normalized (n, 2) on the plane z = 1 -> distorted normalized (n, 2), valid (n).
+  bool distort(const double* normalized, std::int64_t n, double* distorted, bool* valid) const;
+
+  // The inverse needs the table: build_table() once first (not thread-safe; call it
+  // while holding the GIL).
+  bool has_table() const { return !table_.empty(); }
+  void build_table();
+  const std::vector<double>& table() const { return table_; }
+  int table_size() const { return table_size_; }
+  // pixels (n, 2) -> unit rays (n, 3), valid (n): false at distorted radii >= radius_max
+  // (the ray then points at theta_max in the pixel's direction).
+  bool unproject(const double* pixels, std::int64_t n, double* rays, bool* valid) const;
+  // distorted normalized (n, 2) -> normalized (n, 2), valid (n): also false for angles
+  // of 90 degrees or more (the output is then the distorted point itself).
+  bool undistort(const double* distorted, std::int64_t n, double* normalized, bool* valid) const;
+
+ private:
+  // Points the inverse processes together (see kannala_brandt.cpp).
+  static constexpr int kLanes = 8;
+  void theta_of_radius(const double* target, double* theta, bool* active) const;
+  void solve_angles(const double* xd, const double* yd, double* w, double* m,
+                    bool* valid) const;
+
+  double fx_, fy_, cx_, cy_, skew_;
+  bool has_skew_;
+  int num_params_;
+  double k1_, k2_, k3_, k4_;
+  double theta_max_, theta_max2_, radius_max_;
+  int max_steps_;
+  double tolerance_;
+  int table_size_;
+  std::vector<double> table_;
+};
+
+}  // namespace camgeo

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 from _harness import Row, median_time
 
+from camgeo import _compiled
 from camgeo.camera.models import pinhole
 from camgeo.testing.cameras import strong_rational_lens
 
@@ -219,14 +220,18 @@ def bench_pinhole_unproject(quick: bool) -> list[Row]:
 
 # Fisheye (KannalaBrandtModel) and torch on the CPU --------------------------------------
 #
-# 4. Project 1,000,000 points less than 90 degrees from the axis (OpenCV's domain:
-#    past it cv2.fisheye mirrors them) with camgeo.testing.example_fisheye_lens(),
-#    with and without Jacobians, against cv2.fisheye.projectPoints (which always
-#    builds its 2N x 15 Jacobian). Ground truth: the closed form in np.longdouble.
-# 5. Unproject 100,000 pixels inside the 89-degree circle of that lens and of a
+# 4. Project 1,000, 100,000 and 1,000,000 points less than 90 degrees from the axis
+#    (OpenCV's domain: past it cv2.fisheye mirrors them) with
+#    camgeo.testing.example_fisheye_lens(), with and without Jacobians, against
+#    cv2.fisheye.projectPoints (which always builds its 2N x 15 Jacobian); camgeo's
+#    compiled kernel (cpp/camera/kannala_brandt.h) and, on its own rows, the array-API
+#    path (what torch and batched models take). Ground truth: the closed form in
+#    np.longdouble.
+# 5. Unproject 1,000 and 100,000 pixels inside the 89-degree circle of that lens and of a
 #    lens on which OpenCV's iteration fails from about 80 degrees on, against
-#    cv2.fisheye.undistortPoints (default criteria). Accuracy: the largest
-#    distance in pixels between each result projected back and the input pixels.
+#    cv2.fisheye.undistortPoints (default criteria); the kernel and the array-API path.
+#    Accuracy: the largest distance in pixels between each result projected back and the
+#    input pixels.
 # 6. The same projections (fisheye, and the 8-coefficient rational pinhole of 1.)
 #    with torch tensors on the CPU against camgeo's NumPy path, same points.
 
@@ -249,58 +254,73 @@ def _fisheye_directions(n, max_deg, seed):
     return rays * rng.uniform(0.5, 20.0, (n, 1))
 
 
+def _fisheye_repeat(n: int) -> dict:
+    """Enough repeats that the median of a short call is not one scheduler hiccup."""
+    return {"repeat": 7 if n >= 1_000_000 else 15 if n >= 100_000 else 101, "warmup": 3}
+
+
 def bench_fisheye_project(quick: bool) -> list[Row]:
     """Project N fisheye points (< 90 degrees): camgeo vs cv2.fisheye.projectPoints."""
     import cv2
 
     from camgeo.testing.cameras import example_fisheye_lens
 
-    n = 10_000 if quick else 1_000_000
-    size_text = f"N={n:,}"
     model, _ = example_fisheye_lens()
     K, D, alpha = model.to_opencv()
-    points = _fisheye_directions(n, 89.9, seed=20240614)
-    points_cv = np.ascontiguousarray(points.reshape(-1, 1, 3))
-    truth = _fisheye_truth(points, *(float(v) for v in model.params))
     zero = np.zeros(3)
-    repeat = {"repeat": 7, "warmup": 1}
+    rows = []
+    for n in (1_000, 10_000) if quick else (1_000, 100_000, 1_000_000):
+        size_text = f"N={n:,}"
+        points = _fisheye_directions(n, 89.9, seed=20240614)
+        points_cv = np.ascontiguousarray(points.reshape(-1, 1, 3))
+        truth = _fisheye_truth(points, *(float(v) for v in model.params))
+        repeat = _fisheye_repeat(n)
 
-    def camgeo_project():
-        return model.project(points)[0]
+        def camgeo_project(points=points):
+            return model.project(points)[0]
 
-    def camgeo_jacobians():
-        return model.project_with_jacobians(points)
+        def camgeo_jacobians(points=points):
+            return model.project_with_jacobians(points)
 
-    def opencv():
-        return cv2.fisheye.projectPoints(points_cv, zero, zero, K, D, alpha=alpha)
+        def opencv(points_cv=points_cv):
+            return cv2.fisheye.projectPoints(points_cv, zero, zero, K, D, alpha=alpha)
 
-    t_camgeo = median_time(camgeo_project, quick=quick, **repeat)
-    t_cv = median_time(opencv, quick=quick, **repeat)
-    t_jac = median_time(camgeo_jacobians, quick=quick, **repeat)
-    e_camgeo = _max_error(camgeo_project(), truth)
-    e_cv = _max_error(opencv()[0].reshape(-1, 2), truth)
-    return [
-        Row(
-            "fisheye project (Kannala-Brandt)",
-            size_text,
-            t_camgeo,
-            "cv2.fisheye.projectPoints",
-            t_cv,
-            e_camgeo,
-            e_cv,
-            "px",
-        ),
-        Row(
-            "fisheye project + Jacobians",
-            size_text,
-            t_jac,
-            "cv2.fisheye.projectPoints (with its Jacobian)",
-            t_cv,
-            e_camgeo,
-            e_cv,
-            "px",
-        ),
-    ]
+        t_camgeo = median_time(camgeo_project, quick=quick, **repeat)
+        t_cv = median_time(opencv, quick=quick, **repeat)
+        t_jac = median_time(camgeo_jacobians, quick=quick, **repeat)
+        with _compiled.references():
+            t_reference = median_time(camgeo_jacobians, quick=quick, **repeat)
+            e_reference = _max_error(camgeo_jacobians()[0], truth)
+        e_camgeo = _max_error(camgeo_project(), truth)
+        e_jac = _max_error(camgeo_jacobians()[0], truth)
+        e_cv = _max_error(opencv()[0].reshape(-1, 2), truth)
+        reference = "cv2.fisheye.projectPoints (with its Jacobian)"
+        rows += [
+            Row(
+                "fisheye project (Kannala-Brandt)",
+                size_text,
+                t_camgeo,
+                "cv2.fisheye.projectPoints",
+                t_cv,
+                e_camgeo,
+                e_cv,
+                "px",
+            ),
+            Row(
+                "fisheye project + Jacobians", size_text, t_jac, reference, t_cv, e_jac, e_cv, "px"
+            ),
+            Row(
+                "fisheye project + Jacobians (array-API path)",
+                size_text,
+                t_reference,
+                reference,
+                t_cv,
+                e_reference,
+                e_cv,
+                "px",
+            ),
+        ]
+    return rows
 
 
 def bench_fisheye_unproject(quick: bool) -> list[Row]:
@@ -310,8 +330,6 @@ def bench_fisheye_unproject(quick: bool) -> list[Row]:
     from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
     from camgeo.testing.cameras import example_fisheye_lens
 
-    n = 2_000 if quick else 100_000
-    size_text = f"N={n:,}"
     lenses = [
         ("fisheye unproject, example_fisheye_lens", example_fisheye_lens()[0]),
         (
@@ -322,40 +340,50 @@ def bench_fisheye_unproject(quick: bool) -> list[Row]:
         ),
     ]
     rows = []
-    for operation, model in lenses:
-        K, D, _ = model.to_opencv()
-        pixels, valid = model.project(_fisheye_directions(n, 89.0, seed=20240615))
-        assert valid.all()
-        pixels_cv = np.ascontiguousarray(pixels.reshape(-1, 1, 2))
+    for n in (1_000, 2_000) if quick else (1_000, 100_000):
+        size_text = f"N={n:,}"
+        repeat = _fisheye_repeat(n)
+        for operation, model in lenses:
+            K, D, _ = model.to_opencv()
+            pixels, valid = model.project(_fisheye_directions(n, 89.0, seed=20240615))
+            assert valid.all()
+            pixels_cv = np.ascontiguousarray(pixels.reshape(-1, 1, 2))
 
-        def reprojection_error(normalized, model=model, pixels=pixels) -> float:
-            points = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)
-            return float(np.max(np.abs(model.project(points)[0] - pixels)))
+            def reprojection_error(normalized, model=model, pixels=pixels) -> float:
+                points = np.concatenate([normalized, np.ones((len(normalized), 1))], axis=1)
+                return float(np.max(np.abs(model.project(points)[0] - pixels)))
 
-        def camgeo_unproject(model=model, pixels=pixels):
-            return model.unproject(pixels)
+            def camgeo_unproject(model=model, pixels=pixels):
+                return model.unproject(pixels)
 
-        def opencv(K=K, D=D, pixels_cv=pixels_cv):
-            return cv2.fisheye.undistortPoints(pixels_cv, K, D)
+            def opencv(K=K, D=D, pixels_cv=pixels_cv):
+                return cv2.fisheye.undistortPoints(pixels_cv, K, D)
 
-        t_camgeo = median_time(camgeo_unproject, quick=quick)
-        t_cv = median_time(opencv, quick=quick)
-        rays, valid = camgeo_unproject()
-        assert valid.all()
-        e_camgeo = reprojection_error(rays[:, :2] / rays[:, 2:])
-        e_cv = reprojection_error(opencv().reshape(-1, 2))
-        rows.append(
-            Row(
-                operation,
-                size_text,
-                t_camgeo,
-                "cv2.fisheye.undistortPoints, default criteria",
-                t_cv,
-                e_camgeo,
-                e_cv,
-                "px",
-            )
-        )
+            t_camgeo = median_time(camgeo_unproject, quick=quick, **repeat)
+            t_cv = median_time(opencv, quick=quick, **repeat)
+            rays, valid = camgeo_unproject()
+            assert valid.all()
+            e_camgeo = reprojection_error(rays[:, :2] / rays[:, 2:])
+            with _compiled.references():
+                t_reference = median_time(camgeo_unproject, quick=quick, **repeat)
+                rays, valid = camgeo_unproject()
+            assert valid.all()
+            e_reference = reprojection_error(rays[:, :2] / rays[:, 2:])
+            e_cv = reprojection_error(opencv().reshape(-1, 2))
+            reference = "cv2.fisheye.undistortPoints, default criteria"
+            rows += [
+                Row(operation, size_text, t_camgeo, reference, t_cv, e_camgeo, e_cv, "px"),
+                Row(
+                    operation + " (array-API path)",
+                    size_text,
+                    t_reference,
+                    reference,
+                    t_cv,
+                    e_reference,
+                    e_cv,
+                    "px",
+                ),
+            ]
     return rows
 
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
+from camgeo import _compiled
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.testing.cameras import example_fisheye_lens, image_grid, random_fisheye_model
 
@@ -591,3 +594,239 @@ def test_numpy_blocks_give_the_one_piece_results_bit_for_bit(rng):
                 np.testing.assert_array_equal(blocked, whole)
             else:
                 np.testing.assert_allclose(blocked, whole, rtol=tolerance, atol=tolerance)
+
+
+# The compiled kernels (cpp/camera/kannala_brandt.h) against the array-API path ----------
+#
+# NumPy float64 calls on one set of intrinsics run the C++ kernels; inside
+# ``_compiled.references()`` the same calls take the array-API path (torch's, and that of
+# batched models). Same formulas in the same order: the closed forms differ only where
+# NumPy's SIMD atan2 / tan and the C library's round differently (an ulp, which the
+# polynomial's cancellation at wide angles and tan near 90 degrees amplify), the inverse
+# also where a point stops its iteration on its own rather than with its block.
+
+KERNEL_LENSES = {
+    "wide": (WIDE, False),
+    "folding": (FOLDING, False),
+    "folding_skew": (np.insert(np.array(FOLDING), 4, 1.3), True),
+    "equidistant": ((300.0, 301.0, 320.0, 240.0, 0.0, 0.0, 0.0, 0.0), False),
+    "barrel": ((400.0, 400.0, 639.5, 511.5, -0.2, 0.0, 0.0, 0.0), False),
+}
+
+
+def assert_close(fast, reference, rtol, condition=1.0):
+    """|fast - reference| <= rtol times the largest entry of each point's reference times
+    the point's ``condition`` number (the Jacobians of points a hair off the negative axis
+    are infinite or NaN on both paths)."""
+    assert fast.shape == reference.shape and fast.dtype == reference.dtype
+    if fast.dtype == bool:
+        np.testing.assert_array_equal(fast, reference)
+        return
+    axes = tuple(range(1, reference.ndim))
+    scale = np.maximum(np.abs(reference).max(axis=axes, keepdims=True), 1e-300)
+    scale = scale * np.reshape(condition, (-1,) + (1,) * len(axes))
+    with np.errstate(invalid="ignore"):
+        same = (fast == reference) | (np.isnan(fast) & np.isnan(reference))
+        error = np.where(same, 0.0, np.abs(fast - reference) / scale)
+    assert error.max() <= rtol, f"{error.max():.3g} at point {np.argmax(error.max(axis=axes))}"
+
+
+def inverse_condition(model, theta, *, plane=False):
+    """How much the angle of a distorted radius, and with ``plane`` its tangent, amplify
+    a relative change: theta_d / (theta theta_d'), at least 1 (it grows without bound
+    at the largest radius, where theta_d' = 0)."""
+    k1, k2, k3, k4 = (float(v) for v in model.distortion)
+    w = theta * theta
+    poly = 1 + w * (k1 + w * (k2 + w * (k3 + w * k4)))
+    slope = 1 + w * (3 * k1 + w * (5 * k2 + w * (7 * k3 + w * (9 * k4))))
+    condition = np.maximum(1.0, poly / np.maximum(np.abs(slope), 1e-300))
+    if plane:
+        sin_cos = np.abs(np.sin(theta) * np.cos(theta))
+        condition = condition * np.maximum(1.0, theta / np.maximum(sin_cos, 1e-300))
+    return condition
+
+
+def kernel_points(rng, model):
+    """Points all around the camera and the edge cases of the closed form."""
+    limit = float(model.max_angle)
+    theta = np.concatenate(
+        [
+            rng.uniform(0, np.pi, 20_000),
+            limit * (1 + np.array([-1e-6, -1e-9, -1e-12, 1e-12, 1e-9, 1e-6])),
+            np.pi - np.array([1e-3, 1e-9, 0.0]),
+        ]
+    )
+    theta = theta[theta <= np.pi]
+    phi = rng.uniform(0, 2 * np.pi, theta.size)
+    directions = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    points = directions.T * rng.uniform(0.01, 100, (theta.size, 1))
+    # Across the switch from the series to the closed form (t = r / z = 1e-2), on and
+    # about the axis, the camera centre, straight behind.
+    t = np.array([0.0, 1e-300, 1e-150, 1e-12, 1e-8, 1e-4, 0.00999999, 0.01, 0.01000001, 0.1])
+    near = np.stack([t * 0.6, t * -0.8, np.ones_like(t)], -1) * 2.5
+    special = [[0, 0, 1.0], [0, 0, 1e-200], [0, 0, 0], [0, 0, -1.0], [1e-300, 0, -1.0]]
+    special += [[1.0, 0, 0], [0, -3.0, 0], [1e-5, 1e-5, -1.0], [3.0, 4.0, 1e-12]]
+    return np.concatenate([points, near, -near, special])
+
+
+def kernel_pixels(rng, model, points):
+    """Pixels over and past the image, at and beyond the largest radius, the centre."""
+    fx, fy, cx, cy = (float(v) for v in model.params[:4])
+    radius = float(model.max_distorted_radius)
+    angle = rng.uniform(0, 2 * np.pi, 200)
+    edge = radius * (
+        1 + np.concatenate([[-1e-6, -1e-12, 0.0, 1e-12, 1e-6], rng.uniform(-1, 1, 195)])
+    )
+    on_edge = np.stack([cx + fx * edge * np.cos(angle), cy + fy * edge * np.sin(angle)], -1)
+    wide = rng.uniform(-4000, 5000, (5000, 2))
+    pixels, _ = model.project(points)
+    return np.concatenate([pixels, on_edge, wide, [[cx, cy], [cx + 1e-12, cy]]])
+
+
+def both_paths(method, *args):
+    fast = method(*args)
+    # (NumPy warns of the overflow to the infinite Jacobians of kernel_points' points
+    # a hair off the negative axis.)
+    with _compiled.references(), np.errstate(over="ignore", invalid="ignore"):
+        reference = method(*args)
+    return fast, reference
+
+
+@pytest.mark.parametrize("lens", KERNEL_LENSES)
+def test_kernels_equal_the_array_api_path(rng, lens):
+    params, skew = KERNEL_LENSES[lens]
+    model = KannalaBrandtModel(params, skew=skew)
+    points = kernel_points(rng, model)
+    pixels = kernel_pixels(rng, model, points)
+    plane = np.concatenate(
+        [rng.uniform(-6, 6, (10_000, 2)), [[0.0, 0.0], [1e-300, 0.0], [1e-8, -1e-8]]]
+    )
+    distorted, _ = model.distort(plane)
+    distorted = np.concatenate([distorted, rng.uniform(-3, 3, (10_000, 2))])
+    rays, _ = model.unproject(pixels)
+    angle = np.arctan2(np.hypot(rays[:, 0], rays[:, 1]), rays[:, 2])
+    normalized, _ = model.undistort(distorted)
+    plane_angle = np.arctan(np.hypot(normalized[:, 0], normalized[:, 1]))
+    cases = [
+        ("project", points, 1e-12, 1.0),
+        ("project_with_jacobians", points, 1e-12, 1.0),
+        ("distort", plane, 1e-13, 1.0),
+        ("unproject", pixels, 1e-13, inverse_condition(model, angle)),
+        ("undistort", distorted, 1e-13, inverse_condition(model, plane_angle, plane=True)),
+    ]
+    for name, data, rtol, condition in cases:
+        fast, reference = both_paths(getattr(model, name), data)
+        assert model._kernel_cache is not None
+        assert len(fast) == len(reference)
+        for a, b in zip(fast, reference, strict=True):
+            assert_close(a, b, rtol, condition)
+    # Every kind of point and pixel is there.
+    _, valid = model.project(points)
+    assert valid.any() and (not valid.all() or float(model.max_angle) == np.pi)
+    _, valid = model.unproject(pixels)
+    assert valid.any() and not valid.all()
+
+
+def test_kernels_invert_to_rounding_like_the_array_api_path(rng):
+    model = KannalaBrandtModel(FOLDING)
+    limit = np.degrees(model.max_angle)
+    points = directions(rng, 20_000, limit - 1e-6)
+    pixels, valid = model.project(points)
+    assert valid.all()
+    for path in (None, _compiled.references):
+        with path() if path else contextlib.nullcontext():
+            rays, valid = model.unproject(pixels)
+        assert valid.all()
+        np.testing.assert_allclose(rays, points, rtol=0, atol=1e-12)
+
+
+def test_kernel_table_equals_the_array_api_table():
+    for params, skew in KERNEL_LENSES.values():
+        model = KannalaBrandtModel(params, skew=skew)
+        model.unproject(np.array([[300.0, 200.0]]))
+        _, reference = model._inverse_numpy()
+        table = np.empty(reference.shape)
+        model._kernel_cache.table(table)
+        # A few ulps apart where the lens is ill-conditioned: each entry stops on its own.
+        np.testing.assert_allclose(table, reference, rtol=1e-14, atol=0)
+        assert table[-1] == float(model.max_angle)
+
+
+def test_kernels_treat_each_point_on_its_own(rng):
+    """The inverse runs points in lockstep lanes and threads split the work: neither
+    changes a single bit of any point's result."""
+    from camgeo import get_num_threads, set_num_threads
+
+    model = KannalaBrandtModel(FOLDING)
+    pixels = kernel_pixels(rng, model, kernel_points(rng, model))[:70_001]
+    plane = rng.uniform(-3, 3, (70_001, 2))
+    rays, valid = model.unproject(pixels)
+    normalized, valid_plane = model.undistort(plane)
+    for i in rng.choice(len(pixels), 50, replace=False):
+        one, one_valid = model.unproject(pixels[i : i + 1])
+        np.testing.assert_array_equal(one[0], rays[i])
+        assert one_valid[0] == valid[i]
+        one, one_valid = model.undistort(plane[i : i + 1])
+        np.testing.assert_array_equal(one[0], normalized[i])
+        assert one_valid[0] == valid_plane[i]
+    previous = get_num_threads()
+    try:
+        for threads in (1, 3):
+            set_num_threads(threads)
+            for name, data, expected in (
+                ("unproject", pixels, (rays, valid)),
+                ("undistort", plane, (normalized, valid_plane)),
+            ):
+                for a, b in zip(getattr(model, name)(data), expected, strict=True):
+                    np.testing.assert_array_equal(a, b)
+            jacobians = model.project_with_jacobians(pixels[:, :1] * [[1, 0, 0]] + [0, 0.5, 1])
+            set_num_threads(previous)
+            again = model.project_with_jacobians(pixels[:, :1] * [[1, 0, 0]] + [0, 0.5, 1])
+            for a, b in zip(jacobians, again, strict=True):
+                np.testing.assert_array_equal(a, b)
+    finally:
+        set_num_threads(previous)
+
+
+def test_kernels_take_point_batches_views_and_lists(rng):
+    model = KannalaBrandtModel(np.insert(np.array(WIDE), 4, -0.7), skew=True)
+    points = directions(rng, 60, 170.0).reshape(3, 4, 5, 3)
+    cases = [
+        points,  # batches of points on one model
+        np.asfortranarray(points[0, 0]),  # not C-contiguous
+        points[0, :, ::2],  # a strided view
+        points[0, 0].tolist(),  # not an array: the checked path, then the kernel
+        points[0, 0].astype(np.int64),
+    ]
+    for data in cases:
+        batch = np.shape(data)[:-1]
+        fast, reference = both_paths(model.project_with_jacobians, data)
+        for a, b in zip(fast, reference, strict=True):
+            assert a.shape[: len(batch)] == batch
+            trailing = a.shape[len(batch) :]
+            assert_close(a.reshape((-1,) + trailing), b.reshape((-1,) + trailing), 1e-12)
+    pixels, _ = model.project(points)
+    fast, reference = both_paths(model.unproject, pixels)
+    assert fast[0].shape == (3, 4, 5, 3) and fast[1].shape == (3, 4, 5)
+    assert_close(fast[0].reshape(-1, 3), reference[0].reshape(-1, 3), 1e-13)
+
+
+def test_kernels_refuse_non_finite_input_with_the_checked_path_errors():
+    model = KannalaBrandtModel(FOLDING)
+    for name, width in (
+        ("project", 3),
+        ("project_with_jacobians", 3),
+        ("unproject", 2),
+        ("distort", 2),
+        ("undistort", 2),
+    ):
+        for bad in (np.nan, np.inf, -np.inf):
+            data = np.ones((40_000, width))
+            data[31_234, width - 1] = bad
+            with pytest.raises(ValueError, match="must be finite; got 1 NaN or infinite"):
+                getattr(model, name)(data)
+            results = getattr(model, name)(data, check_finite=False)
+            assert results[0].shape[0] == 40_000
+            # The other points are unaffected.
+            for a, b in zip(results, getattr(model, name)(data[:2]), strict=True):
+                np.testing.assert_array_equal(a[:2], b)

@@ -19,15 +19,13 @@ constexpr double kHalfPi = 1.5707963267948966;
 // Points per thread chunk: tens of microseconds of work, worth a thread start.
 constexpr std::int64_t kChunk = 16384;
 
-// Two lanes of doubles and their comparison masks (GCC / Clang vector extensions: SSE2
-// on x86-64, NEON on ARM), for the branch-free Newton iteration of the inverse.
-typedef double Pair __attribute__((vector_size(16)));
-typedef std::int64_t Mask __attribute__((vector_size(16)));
-
 inline Pair splat(double x) { return Pair{x, x}; }
 inline Pair select(Mask m, Pair a, Pair b) {
   return reinterpret_cast<Pair>((reinterpret_cast<Mask>(a) & m) |
                                 (reinterpret_cast<Mask>(b) & ~m));
+}
+inline Pair clamp(Pair x, Pair low, Pair high) {
+  return select(x > high, high, select(x < low, low, x));
 }
 inline Pair magnitude(Pair x) {
   const std::int64_t bits = 0x7fffffffffffffff;
@@ -239,29 +237,23 @@ bool KannalaBrandt::distort(const double* normalized, std::int64_t n, double* di
 // around the root (bisection where a step would leave it or the slope is not positive),
 // each point until its step is at most tolerance relative (kannala_brandt._invert_theta_d,
 // point by point). The lanes run in lockstep, a stopped lane frozen: the same result as
-// one point at a time, with kLanes independent chains for the processor to overlap.
-void KannalaBrandt::theta_of_radius(const double* target, double* theta, bool* active) const {
+// one point at a time, with independent chains for the processor to overlap, and no
+// branch on the sign of a residual (a coin toss that a branch mispredicts half the time).
+void KannalaBrandt::theta_of_radius(const Pair* target, Pair* theta, Mask* active) const {
   const Poly k{k1_, k2_, k3_, k4_};
-  // In pairs of lanes, branch-free: the sign of a residual is a coin toss that a
-  // branch would mispredict half the time.
-  constexpr int kPairs = kLanes / 2;
-  Pair t[kPairs], goal[kPairs], lo[kPairs], hi[kPairs];
-  Mask on[kPairs];  // all ones while a lane iterates, zero once it stopped
-  for (int p = 0; p < kPairs; ++p) {
-    goal[p] = Pair{target[2 * p], target[2 * p + 1]};
-    lo[p] = splat(0.0);
-    hi[p] = splat(theta_max_);
-    t[p] = Pair{std::min(std::max(theta[2 * p], 0.0), theta_max_),
-                std::min(std::max(theta[2 * p + 1], 0.0), theta_max_)};
-    on[p] = Mask{active[2 * p] ? -1 : 0, active[2 * p + 1] ? -1 : 0};
-  }
+  Pair lo[kPairs], hi[kPairs];
   const Pair zero = splat(0.0), one = splat(1.0), two = splat(2.0), tolerance = splat(tolerance_);
+  for (int p = 0; p < kPairs; ++p) {
+    lo[p] = zero;
+    hi[p] = splat(theta_max_);
+    theta[p] = clamp(theta[p], lo[p], hi[p]);
+  }
   for (int step = 0; step < max_steps_; ++step) {
     Mask any = Mask{0, 0};
     for (int p = 0; p < kPairs; ++p) {
-      const Pair x = t[p];
+      const Pair x = theta[p];
       const Pair w = x * x;
-      const Pair residual = x * k.value(w) - goal[p];
+      const Pair residual = x * k.value(w) - target[p];
       const Pair slope = k.slope(w);
       const Pair low = select(residual < zero, x, lo[p]);
       const Pair high = select(residual > zero, x, hi[p]);
@@ -270,19 +262,13 @@ void KannalaBrandt::theta_of_radius(const double* target, double* theta, bool* a
       const Mask outside = ~positive | (newton < low) | (newton > high);
       const Pair next = select(outside, (low + high) / two, newton);
       const Mask moving = magnitude(next - x) > tolerance * next;
-      t[p] = select(on[p], next, x);
-      lo[p] = select(on[p], low, lo[p]);
-      hi[p] = select(on[p], high, hi[p]);
-      on[p] = on[p] & moving;
-      any = any | on[p];
+      theta[p] = select(active[p], next, x);
+      lo[p] = select(active[p], low, lo[p]);
+      hi[p] = select(active[p], high, hi[p]);
+      active[p] = active[p] & moving;
+      any = any | active[p];
     }
     if (!(any[0] | any[1])) break;
-  }
-  for (int p = 0; p < kPairs; ++p) {
-    for (int j = 0; j < 2; ++j) {
-      theta[2 * p + j] = t[p][j];
-      active[2 * p + j] = on[p][j] != 0;
-    }
   }
 }
 
@@ -290,131 +276,151 @@ void KannalaBrandt::build_table() {
   std::vector<double> table(static_cast<std::size_t>(table_size_) + kLanes);
   const double spacing = 1.0 / (table_size_ - 1);
   for (int j = 0; j < table_size_; j += kLanes) {
-    double target[kLanes];
-    bool active[kLanes];
-    for (int l = 0; l < kLanes; ++l) {
-      target[l] = j + l < table_size_ ? radius_max_ * ((j + l) * spacing) : 0.0;
-      table[j + l] = std::min(target[l], theta_max_);
-      active[l] = true;
+    Pair target[kPairs], theta[kPairs];
+    Mask active[kPairs];
+    for (int p = 0; p < kPairs; ++p) {
+      for (int h = 0; h < 2; ++h) {
+        const int at = j + 2 * p + h;
+        target[p][h] = at < table_size_ ? radius_max_ * (at * spacing) : 0.0;
+        theta[p][h] = std::min(target[p][h], theta_max_);
+      }
+      active[p] = Mask{-1, -1};
     }
-    theta_of_radius(target, table.data() + j, active);
+    theta_of_radius(target, theta, active);
+    for (int p = 0; p < kPairs; ++p) {
+      table[j + 2 * p] = theta[p][0];
+      table[j + 2 * p + 1] = theta[p][1];
+    }
   }
   table.resize(static_cast<std::size_t>(table_size_));
   table[table_size_ - 1] = theta_max_;  // theta_d(theta_max) is a double root there
   table_ = std::move(table);
 }
 
-// For kLanes distorted points (xd, yd): theta^2 (w), m = theta / theta_d, and whether
-// the distorted radius is below radius_max (if not, the placeholder m = theta_max /
-// theta_d: the angle theta_max in the point's direction).
-void KannalaBrandt::solve_angles(const double* xd, const double* yd, double* w, double* m,
-                                 bool* valid) const {
+// For kLanes distorted points (xd, yd), in pairs: theta^2 (w), m = theta / theta_d, and
+// whether the distorted radius is below radius_max (if not, the placeholder m =
+// theta_max / theta_d: the angle theta_max in the point's direction).
+void KannalaBrandt::solve_angles(const Pair* xd, const Pair* yd, Pair* w, Pair* m,
+                                 Mask* valid) const {
   const Poly k{k1_, k2_, k3_, k4_};
-  const double step = radius_max_ / (table_size_ - 1);
-  const double last = static_cast<double>(table_size_ - 2);
-  double rd2[kLanes], radius[kLanes], theta[kLanes];
-  bool active[kLanes];
-  for (int l = 0; l < kLanes; ++l) {
-    rd2[l] = xd[l] * xd[l] + yd[l] * yd[l];
-    radius[l] = std::sqrt(rd2[l]);
-    valid[l] = radius[l] < radius_max_;
-    active[l] = valid[l];
-    // The first guess: the table of theta at radii uniform on [0, radius_max].
-    const double position = valid[l] ? radius[l] / step : 0.0;
-    const double index = std::min(std::max(std::floor(position), 0.0), last);
-    const double fraction = position - index;
-    const std::size_t at = static_cast<std::size_t>(index);
-    const double low = table_[at];
-    const double high = table_[at + 1];
-    theta[l] = low + fraction * (high - low);
+  const Pair zero = splat(0.0), one = splat(1.0);
+  const Pair step = splat(radius_max_ / (table_size_ - 1));
+  const std::int64_t last = table_size_ - 2;
+  Pair rd2[kPairs], radius[kPairs], theta[kPairs];
+  for (int p = 0; p < kPairs; ++p) {
+    rd2[p] = xd[p] * xd[p] + yd[p] * yd[p];
+    radius[p] = Pair{std::sqrt(rd2[p][0]), std::sqrt(rd2[p][1])};
+    valid[p] = radius[p] < splat(radius_max_);
+    // The first guess: the table of theta at radii uniform on [0, radius_max]
+    // (floor(position) by truncation: position >= 0).
+    const Pair position = select(valid[p], radius[p] / step, zero);
+    for (int h = 0; h < 2; ++h) {
+      const std::int64_t index =
+          std::min(std::max(static_cast<std::int64_t>(position[h]), std::int64_t{0}), last);
+      const double fraction = position[h] - static_cast<double>(index);
+      const double low = table_[static_cast<std::size_t>(index)];
+      const double high = table_[static_cast<std::size_t>(index) + 1];
+      theta[p][h] = low + fraction * (high - low);
+    }
   }
+  Mask active[kPairs];
+  for (int p = 0; p < kPairs; ++p) active[p] = valid[p];
   theta_of_radius(radius, theta, active);
-  for (int l = 0; l < kLanes; ++l) {
+  const Pair theta_max = splat(theta_max_);
+  for (int p = 0; p < kPairs; ++p) {
     // The last Newton step, on g(m) = m P(m^2 rd2) - 1 (no division by theta_d).
-    const double m0 = 1 / k.value(theta[l] * theta[l]);
-    const double w0 = m0 * m0 * rd2[l];
-    const double g = m0 * k.value(w0) - 1;
-    const double slope = k.slope(w0);
-    const double newton = m0 - g / (slope > 0 ? slope : 1.0);
-    m[l] = valid[l] ? newton : theta_max_ / radius[l];
-    w[l] = m[l] * m[l] * rd2[l];
+    const Pair m0 = one / k.value(theta[p] * theta[p]);
+    const Pair w0 = m0 * m0 * rd2[p];
+    const Pair g = m0 * k.value(w0) - one;
+    const Pair slope = k.slope(w0);
+    const Pair newton = m0 - g / select(slope > zero, slope, one);
+    m[p] = select(valid[p], newton, theta_max / select(valid[p], one, radius[p]));
+    w[p] = m[p] * m[p] * rd2[p];
   }
 }
 
 bool KannalaBrandt::unproject(const double* pixels, std::int64_t n, double* rays,
                               bool* valid) const {
+  const Pair c = Pair{cx_, cy_}, skew = splat(skew_), fx = splat(fx_), fy = splat(fy_);
   return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
-    double probe = 0;
+    Pair probe = splat(0.0);
     for (std::int64_t i0 = begin; i0 < end; i0 += kLanes) {
       const int count = static_cast<int>(std::min<std::int64_t>(kLanes, end - i0));
-      double xd[kLanes], yd[kLanes], w[kLanes], m[kLanes];
-      bool ok[kLanes];
-      for (int l = 0; l < kLanes; ++l) {
-        const std::int64_t i = i0 + std::min(l, count - 1);  // short block: repeat the last
-        probe += (pixels[2 * i] - pixels[2 * i]) + (pixels[2 * i + 1] - pixels[2 * i + 1]);
-        yd[l] = (pixels[2 * i + 1] - cy_) / fy_;
-        xd[l] = has_skew_ ? (pixels[2 * i] - cx_ - skew_ * yd[l]) / fx_
-                          : (pixels[2 * i] - cx_) / fx_;
+      Pair xd[kPairs], yd[kPairs], w[kPairs], m[kPairs];
+      Mask ok[kPairs];
+      for (int p = 0; p < kPairs; ++p) {
+        // A short block repeats its last point.
+        const std::int64_t a = i0 + std::min(2 * p, count - 1);
+        const std::int64_t b = i0 + std::min(2 * p + 1, count - 1);
+        const Pair first = Pair{pixels[2 * a], pixels[2 * a + 1]} - c;
+        const Pair second = Pair{pixels[2 * b], pixels[2 * b + 1]} - c;
+        probe += (first - first) + (second - second);
+        yd[p] = Pair{first[1], second[1]} / fy;
+        const Pair u = Pair{first[0], second[0]};
+        xd[p] = has_skew_ ? (u - skew * yd[p]) / fx : u / fx;
       }
       solve_angles(xd, yd, w, m, ok);
       for (int l = 0; l < count; ++l) {
+        const double wl = w[l / 2][l % 2];
         double sinc, cos_theta;
-        if (w[l] < kSeriesTheta2) {
-          sinc = 1 - w[l] / 6 * (1 - w[l] / 20 * (1 - w[l] / 42));
-          cos_theta = 1 - w[l] / 2 * (1 - w[l] / 12 * (1 - w[l] / 30));
+        if (wl < kSeriesTheta2) {
+          sinc = 1 - wl / 6 * (1 - wl / 20 * (1 - wl / 42));
+          cos_theta = 1 - wl / 2 * (1 - wl / 12 * (1 - wl / 30));
         } else {
-          const double theta = std::sqrt(w[l]);
+          const double theta = std::sqrt(wl);
           sinc = std::sin(theta) / theta;
           cos_theta = std::cos(theta);
         }
-        const double factor = sinc * m[l];  // sin(theta) / theta_d
+        const double factor = sinc * m[l / 2][l % 2];  // sin(theta) / theta_d
         const std::int64_t i = i0 + l;
-        rays[3 * i] = factor * xd[l];
-        rays[3 * i + 1] = factor * yd[l];
+        rays[3 * i] = factor * xd[l / 2][l % 2];
+        rays[3 * i + 1] = factor * yd[l / 2][l % 2];
         rays[3 * i + 2] = cos_theta;
-        valid[i] = ok[l];
+        valid[i] = ok[l / 2][l % 2] != 0;
       }
     }
-    return probe;
+    return probe[0] + probe[1];
   });
 }
 
 bool KannalaBrandt::undistort(const double* distorted, std::int64_t n, double* normalized,
                               bool* valid) const {
   return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
-    double probe = 0;
+    Pair probe = splat(0.0);
     for (std::int64_t i0 = begin; i0 < end; i0 += kLanes) {
       const int count = static_cast<int>(std::min<std::int64_t>(kLanes, end - i0));
-      double xd[kLanes], yd[kLanes], w[kLanes], m[kLanes];
-      bool ok[kLanes];
-      for (int l = 0; l < kLanes; ++l) {
-        const std::int64_t i = i0 + std::min(l, count - 1);
-        xd[l] = distorted[2 * i];
-        yd[l] = distorted[2 * i + 1];
-        probe += (xd[l] - xd[l]) + (yd[l] - yd[l]);
+      Pair xd[kPairs], yd[kPairs], w[kPairs], m[kPairs];
+      Mask ok[kPairs];
+      for (int p = 0; p < kPairs; ++p) {
+        const std::int64_t a = i0 + std::min(2 * p, count - 1);
+        const std::int64_t b = i0 + std::min(2 * p + 1, count - 1);
+        xd[p] = Pair{distorted[2 * a], distorted[2 * b]};
+        yd[p] = Pair{distorted[2 * a + 1], distorted[2 * b + 1]};
+        probe += (xd[p] - xd[p]) + (yd[p] - yd[p]);
       }
       solve_angles(xd, yd, w, m, ok);
       for (int l = 0; l < count; ++l) {
-        const bool in_plane = ok[l] && w[l] < kHalfPi * kHalfPi;
+        const double wl = w[l / 2][l % 2];
+        const bool in_plane = ok[l / 2][l % 2] != 0 && wl < kHalfPi * kHalfPi;
         // tan(theta) / theta_d; directions at 90 degrees or more keep the distorted point.
         double factor = 1.0;
         if (in_plane) {
           double tanc;
-          if (w[l] < kSeriesTheta2) {
-            tanc = 1 + w[l] * (1.0 / 3 + w[l] * (2.0 / 15 + w[l] * (17.0 / 315)));
+          if (wl < kSeriesTheta2) {
+            tanc = 1 + wl * (1.0 / 3 + wl * (2.0 / 15 + wl * (17.0 / 315)));
           } else {
-            const double theta = std::sqrt(w[l]);
+            const double theta = std::sqrt(wl);
             tanc = std::tan(theta) / theta;
           }
-          factor = tanc * m[l];
+          factor = tanc * m[l / 2][l % 2];
         }
         const std::int64_t i = i0 + l;
-        normalized[2 * i] = factor * xd[l];
-        normalized[2 * i + 1] = factor * yd[l];
+        normalized[2 * i] = factor * xd[l / 2][l % 2];
+        normalized[2 * i + 1] = factor * yd[l / 2][l % 2];
         valid[i] = in_plane;
       }
     }
-    return probe;
+    return probe[0] + probe[1];
   });
 }
 

@@ -27,6 +27,11 @@
 
 namespace camgeo {
 
+// Two lanes of doubles and their comparison masks (GCC / Clang vector extensions: SSE2
+// on x86-64, NEON on ARM), for the branch-free iteration of the inverse.
+typedef double Pair __attribute__((vector_size(16)));
+typedef std::int64_t Mask __attribute__((vector_size(16)));
+
 class KannalaBrandt {
  public:
   // params: fx, fy, cx, cy, [skew,] k1, k2, k3, k4 (num_params 8, or 9 with skew).
@@ -60,11 +65,11 @@ class KannalaBrandt {
   bool undistort(const double* distorted, std::int64_t n, double* normalized, bool* valid) const;
 
  private:
-  // Points the inverse processes together (see kannala_brandt.cpp).
+  // Points the inverse processes together, in pairs (see kannala_brandt.cpp).
   static constexpr int kLanes = 8;
-  void theta_of_radius(const double* target, double* theta, bool* active) const;
-  void solve_angles(const double* xd, const double* yd, double* w, double* m,
-                    bool* valid) const;
+  static constexpr int kPairs = kLanes / 2;
+  void theta_of_radius(const Pair* target, Pair* theta, Mask* active) const;
+  void solve_angles(const Pair* xd, const Pair* yd, Pair* w, Pair* m, Mask* valid) const;
 
   double fx_, fy_, cx_, cy_, skew_;
   bool has_skew_;

@@ -172,18 +172,28 @@ def _blocked(xp, block, data, params, trailing):
     )
 
 
-def _run(kernel, data, *shapes):
-    """``kernel(flat, out, valid, *more)`` on the points (..., N, D) of ``data``, flattened:
-    ``((out, valid, *more), finite)`` with ``out`` (..., N) + shapes[0], ``valid`` (..., N),
-    ``more`` (..., N) + shapes[1:], and whether the kernel found every input finite."""
+def _run(kernel, data, shape, *more):
+    """``kernel(flat, out, valid, *extra)`` on the points (..., N, D) of ``data``, flattened:
+    ``((out, valid, *extra), finite)`` with ``out`` (..., N) + shape, ``valid`` (..., N),
+    ``extra`` (..., N) + each of ``more``, and whether the kernel found every input finite."""
     batch = data.shape[:-1]
-    flat = np.ascontiguousarray(data.reshape(-1, data.shape[-1]))
-    count = flat.shape[0]
-    outputs = [np.empty((count,) + shape) for shape in shapes]
+    if len(batch) != 1:
+        data = data.reshape(-1, data.shape[-1])
+    data = np.ascontiguousarray(data)
+    count = data.shape[0]
+    out = np.empty((count, *shape))
     valid = np.empty(count, dtype=bool)
-    finite = kernel(flat, outputs[0], valid, *outputs[1:])
-    results = [output.reshape(batch + shape) for output, shape in zip(outputs, shapes, strict=True)]
-    return (results[0], valid.reshape(batch), *results[1:]), finite
+    if more:
+        extra = [np.empty((count, *trailing)) for trailing in more]
+        finite = kernel(data, out, valid, *extra)
+    else:
+        extra = []
+        finite = kernel(data, out, valid)
+    if len(batch) != 1:
+        out = out.reshape(batch + shape)
+        valid = valid.reshape(batch)
+        extra = [e.reshape(batch + t) for e, t in zip(extra, more, strict=True)]
+    return (out, valid, *extra), finite
 
 
 def _assemble(xp, shape, entries, like):

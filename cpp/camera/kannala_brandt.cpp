@@ -242,7 +242,7 @@ bool KannalaBrandt::distort(const double* normalized, std::int64_t n, double* di
 void KannalaBrandt::theta_of_radius(const Pair* target, Pair* theta, Mask* active) const {
   const Poly k{k1_, k2_, k3_, k4_};
   Pair lo[kPairs], hi[kPairs];
-  const Pair zero = splat(0.0), one = splat(1.0), two = splat(2.0), tolerance = splat(tolerance_);
+  const Pair zero = splat(0.0), one = splat(1.0), half = splat(0.5), tolerance = splat(tolerance_);
   for (int p = 0; p < kPairs; ++p) {
     lo[p] = zero;
     hi[p] = splat(theta_max_);
@@ -260,11 +260,11 @@ void KannalaBrandt::theta_of_radius(const Pair* target, Pair* theta, Mask* activ
       const Mask positive = slope > zero;
       const Pair newton = x - residual / select(positive, slope, one);
       const Mask outside = ~positive | (newton < low) | (newton > high);
-      const Pair next = select(outside, (low + high) / two, newton);
+      const Pair next = select(outside, (low + high) * half, newton);  // = (low + high) / 2
       const Mask moving = magnitude(next - x) > tolerance * next;
-      theta[p] = select(active[p], next, x);
-      lo[p] = select(active[p], low, lo[p]);
-      hi[p] = select(active[p], high, hi[p]);
+      theta[p] = select(active[p], next, x);  // a stopped lane keeps its angle (its bracket
+      lo[p] = low;                            // is not used again)
+      hi[p] = high;
       active[p] = active[p] & moving;
       any = any | active[p];
     }
@@ -333,8 +333,10 @@ void KannalaBrandt::solve_angles(const Pair* xd, const Pair* yd, Pair* w, Pair* 
     const Pair w0 = m0 * m0 * rd2[p];
     const Pair g = m0 * k.value(w0) - one;
     const Pair slope = k.slope(w0);
-    const Pair newton = m0 - g / select(slope > zero, slope, one);
-    m[p] = select(valid[p], newton, theta_max / select(valid[p], one, radius[p]));
+    m[p] = m0 - g / select(slope > zero, slope, one);
+    if (!(valid[p][0] & valid[p][1])) {
+      m[p] = select(valid[p], m[p], theta_max / select(valid[p], one, radius[p]));
+    }
     w[p] = m[p] * m[p] * rd2[p];
   }
 }

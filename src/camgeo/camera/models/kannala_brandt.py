@@ -42,6 +42,14 @@ bracket ``[0, theta_max]`` where the polynomial is monotone (bisection where
 a Newton step would leave it), run to rounding without gradients, then one
 Newton step with gradients gives the exact derivatives (implicit function
 theorem).
+
+Implementation. Float64 NumPy calls on a float64 model with one set of
+intrinsics run the compiled kernels of ``cpp/camera/kannala_brandt.h``
+(``camgeo._core.camera.KannalaBrandt``, one per model): the same formulas in
+the same order, the same iteration, tolerance and validity rules, each point
+stopping its iteration on its own. Torch, float32 and batched models take the
+array-API code of this module, which is also the reference the tests hold the
+kernels to (``with camgeo._compiled.references():``).
 """
 
 from __future__ import annotations

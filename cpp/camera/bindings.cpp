@@ -84,6 +84,15 @@ void bind_kannala_brandt(nb::module_& m) {
           nb::arg("out"),
           "Writes the table of first guesses of the inverse (theta at distorted radii "
           "uniform on [0, radius_max]) into out (table_size,).");
+  m.def(
+      "kannala_brandt_limits",
+      [](CF64 k, F64 theta_max, F64 radius_max) {
+        kannala_brandt_limits(k.data(), static_cast<std::int64_t>(k.shape(0)), theta_max.data(),
+                              radius_max.data());
+      },
+      nb::arg("k"), nb::arg("theta_max"), nb::arg("radius_max"),
+      "k (M, 4) = k1..k4 -> theta_max (M,), the end of the monotone range of theta_d "
+      "(pi when it never turns), and radius_max (M,) = theta_d(theta_max).");
 }
 // --- end Kannala-Brandt -----------------------------------------------------------------
 

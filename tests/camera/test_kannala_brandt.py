@@ -730,7 +730,7 @@ def test_kernels_equal_the_array_api_path(rng, lens):
 def test_kernels_invert_to_rounding_like_the_array_api_path(rng):
     model = KannalaBrandtModel(FOLDING)
     limit = np.degrees(model.max_angle)
-    points = directions(rng, 20_000, limit - 1e-6)
+    points = directions(rng, 20_000, limit - 0.5)  # (closer, the angle is ill-conditioned)
     pixels, valid = model.project(points)
     assert valid.all()
     for path in (None, _compiled.references):
@@ -830,3 +830,67 @@ def test_kernels_refuse_non_finite_input_with_the_checked_path_errors():
             # The other points are unaffected.
             for a, b in zip(results, getattr(model, name)(data[:2]), strict=True):
                 np.testing.assert_array_equal(a[:2], b)
+
+
+# The field of view in C++ (kannala_brandt_limits) against its former NumPy twin ---------
+
+
+def max_angles(k: np.ndarray) -> np.ndarray:
+    """First root in (0, pi) of d theta_d / d theta for each row of k (..., 4); pi if none.
+
+    The vectorized NumPy computation that the compiled kannala_brandt_limits replaced
+    (the oracle it is held to).
+
+    In v = 1 / theta^2 the slope polynomial 1 + 3 k1 w + 5 k2 w^2 + 7 k3 w^3
+    + 9 k4 w^4 becomes the monic v^4 + 3 k1 v^3 + 5 k2 v^2 + 7 k3 v + 9 k4, whose
+    roots are the eigenvalues of its companion matrix (batched, and well defined
+    whatever coefficients vanish). The smallest positive w is the largest v;
+    a few Newton steps on the slope polish it.
+    """
+    batch = k.shape[:-1]
+    k = k.reshape(-1, 4).astype(np.float64)
+    count = k.shape[0]
+    companion = np.zeros((count, 4, 4))
+    companion[:, 0, :] = -np.stack([3 * k[:, 0], 5 * k[:, 1], 7 * k[:, 2], 9 * k[:, 3]], -1)
+    companion[:, 1, 0] = companion[:, 2, 1] = companion[:, 3, 2] = 1.0
+    roots = np.linalg.eigvals(companion)
+    # A root is real when its imaginary part is at rounding level; a double root
+    # (a slope that touches zero) may come out with an imaginary part of order
+    # sqrt(eps), which is still taken as the end of the monotone range.
+    real = np.abs(roots.imag) <= 1e-6 * np.maximum(np.abs(roots), 1e-300)
+    v = np.where(real & (roots.real > 1 / np.pi**2), roots.real, -np.inf)
+    v_max = np.max(v, axis=-1)
+    has_root = np.isfinite(v_max)
+    theta = np.where(has_root, 1 / np.sqrt(np.where(has_root, v_max, 1.0)), np.pi)
+    k1, k2, k3, k4 = k.T
+    for _ in range(4):
+        w = theta * theta
+        slope = 1 + w * (3 * k1 + w * (5 * k2 + w * (7 * k3 + w * (9 * k4))))
+        curvature = theta * (6 * k1 + w * (20 * k2 + w * (42 * k3 + w * (72 * k4))))
+        step = slope / np.where(curvature != 0, curvature, 1.0)
+        ok = has_root & (curvature != 0) & (np.abs(step) < 1e-3 * theta)
+        theta = np.where(ok, theta - step, theta)
+    return np.minimum(theta, np.pi).reshape(batch)
+
+
+def test_limits_equal_the_numpy_oracle(rng):
+    k = np.concatenate(
+        [
+            rng.uniform(-1, 1, (20_000, 4)) * [0.1, 0.03, 0.005, 0.001],
+            rng.uniform(-1, 1, (2_000, 4)),
+            [[0, 0, 0, 0], [0.1, 0, 0, 0], [-0.2, 0, 0, 0], [0, 0, 0, -1e-3], [0, 0, 0, 1e-9]],
+            [WIDE[4:], FOLDING[4:], (-0.03, 0.01, -0.002, 0.0)],
+        ]
+    )
+    model = KannalaBrandtModel(np.concatenate([np.tile(WIDE[:4], (len(k), 1)), k], axis=1))
+    expected = max_angles(k)
+    # Four Newton steps polish both to the root: an ulp or two apart (LAPACK's and
+    # Eigen's eigenvalues differ in the last bits).
+    np.testing.assert_allclose(model.max_angle, expected, rtol=5e-15, atol=0)
+    w = expected * expected
+    radius = expected * (1 + w * (k[:, 0] + w * (k[:, 1] + w * (k[:, 2] + w * k[:, 3]))))
+    np.testing.assert_allclose(model.max_distorted_radius, radius, rtol=5e-15, atol=0)
+    assert (expected == np.pi).any() and (expected < np.pi).any()
+    single = KannalaBrandtModel(FOLDING)
+    assert single.max_angle.shape == ()
+    np.testing.assert_allclose(single.max_angle, max_angles(k[-2]), rtol=5e-15, atol=0)

@@ -224,41 +224,6 @@ def _assemble(xp, shape, entries, like):
     return np.ascontiguousarray(out)
 
 
-def _max_angles(k: np.ndarray) -> np.ndarray:
-    """First root in (0, pi) of d theta_d / d theta for each row of k (..., 4); pi if none.
-
-    In v = 1 / theta^2 the slope polynomial 1 + 3 k1 w + 5 k2 w^2 + 7 k3 w^3
-    + 9 k4 w^4 becomes the monic v^4 + 3 k1 v^3 + 5 k2 v^2 + 7 k3 v + 9 k4, whose
-    roots are the eigenvalues of its companion matrix (batched, and well defined
-    whatever coefficients vanish). The smallest positive w is the largest v;
-    a few Newton steps on the slope polish it.
-    """
-    batch = k.shape[:-1]
-    k = k.reshape(-1, 4).astype(np.float64)
-    count = k.shape[0]
-    companion = np.zeros((count, 4, 4))
-    companion[:, 0, :] = -np.stack([3 * k[:, 0], 5 * k[:, 1], 7 * k[:, 2], 9 * k[:, 3]], -1)
-    companion[:, 1, 0] = companion[:, 2, 1] = companion[:, 3, 2] = 1.0
-    roots = np.linalg.eigvals(companion)
-    # A root is real when its imaginary part is at rounding level; a double root
-    # (a slope that touches zero) may come out with an imaginary part of order
-    # sqrt(eps), which is still taken as the end of the monotone range.
-    real = np.abs(roots.imag) <= 1e-6 * np.maximum(np.abs(roots), 1e-300)
-    v = np.where(real & (roots.real > 1 / np.pi**2), roots.real, -np.inf)
-    v_max = np.max(v, axis=-1)
-    has_root = np.isfinite(v_max)
-    theta = np.where(has_root, 1 / np.sqrt(np.where(has_root, v_max, 1.0)), np.pi)
-    k1, k2, k3, k4 = k.T
-    for _ in range(4):
-        w = theta * theta
-        slope = _slope(w, k1, k2, k3, k4)
-        curvature = theta * (6 * k1 + w * (20 * k2 + w * (42 * k3 + w * (72 * k4))))
-        step = slope / np.where(curvature != 0, curvature, 1.0)
-        ok = has_root & (curvature != 0) & (np.abs(step) < 1e-3 * theta)
-        theta = np.where(ok, theta - step, theta)
-    return np.minimum(theta, np.pi).reshape(batch)
-
-
 @register_model
 class KannalaBrandtModel(CameraModel):
     """OpenCV's fisheye (Kannala-Brandt) model: ``fx, fy, cx, cy, k1, k2, k3, k4``.
@@ -424,12 +389,19 @@ class KannalaBrandtModel(CameraModel):
     # The field of view ----------------------------------------------------------
 
     def _limits_numpy(self) -> tuple[np.ndarray, np.ndarray]:
-        """(theta_max, theta_d(theta_max)) in float64 NumPy, shape ``self.shape``; cached."""
+        """(theta_max, theta_d(theta_max)) in float64 NumPy, shape ``self.shape``; cached.
+
+        For every backend from the compiled ``kannala_brandt_limits``: the first root in
+        (0, pi) of d theta_d / d theta (pi if none) from the eigenvalues of the companion
+        matrix of the slope polynomial in 1 / theta^2, polished by Newton.
+        """
         if self._limits_cache is None:
-            k = _backend.to_numpy(self.distortion).astype(np.float64)
-            theta_max = _max_angles(k)
-            w = theta_max * theta_max
-            radius = theta_max * _poly(w, *np.moveaxis(k, -1, 0))
+            k = np.ascontiguousarray(_backend.to_numpy(self.distortion), dtype=np.float64)
+            theta_max = np.empty(k.shape[:-1])
+            radius = np.empty(k.shape[:-1])
+            _compiled.core("camera").kannala_brandt_limits(
+                k.reshape(-1, 4), theta_max.reshape(-1), radius.reshape(-1)
+            )
             self._limits_cache = (theta_max, radius)
         return self._limits_cache
 

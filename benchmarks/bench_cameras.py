@@ -254,6 +254,25 @@ def _fisheye_directions(n, max_deg, seed):
     return rays * rng.uniform(0.5, 20.0, (n, 1))
 
 
+def _kernel_and_array_api_rows(operation, size_text, kernel, array_api, reference):
+    """Rows of the compiled kernel and of the array-API path: (time, error) each, against
+    ``reference`` = (name, time, error); errors in pixels."""
+    name, t_reference, e_reference = reference
+    return [
+        Row(operation, size_text, kernel[0], name, t_reference, kernel[1], e_reference, "px"),
+        Row(
+            operation + " (array-API path)",
+            size_text,
+            array_api[0],
+            name,
+            t_reference,
+            array_api[1],
+            e_reference,
+            "px",
+        ),
+    ]
+
+
 def _fisheye_repeat(n: int) -> dict:
     """Enough repeats that the median of a short call is not one scheduler hiccup."""
     return {"repeat": 7 if n >= 1_000_000 else 15 if n >= 100_000 else 101, "warmup": 3}
@@ -306,18 +325,12 @@ def bench_fisheye_project(quick: bool) -> list[Row]:
                 e_cv,
                 "px",
             ),
-            Row(
-                "fisheye project + Jacobians", size_text, t_jac, reference, t_cv, e_jac, e_cv, "px"
-            ),
-            Row(
-                "fisheye project + Jacobians (array-API path)",
+            *_kernel_and_array_api_rows(
+                "fisheye project + Jacobians",
                 size_text,
-                t_reference,
-                reference,
-                t_cv,
-                e_reference,
-                e_cv,
-                "px",
+                (t_jac, e_jac),
+                (t_reference, e_reference),
+                (reference, t_cv, e_cv),
             ),
         ]
     return rows
@@ -371,19 +384,13 @@ def bench_fisheye_unproject(quick: bool) -> list[Row]:
             e_reference = reprojection_error(rays[:, :2] / rays[:, 2:])
             e_cv = reprojection_error(opencv().reshape(-1, 2))
             reference = "cv2.fisheye.undistortPoints, default criteria"
-            rows += [
-                Row(operation, size_text, t_camgeo, reference, t_cv, e_camgeo, e_cv, "px"),
-                Row(
-                    operation + " (array-API path)",
-                    size_text,
-                    t_reference,
-                    reference,
-                    t_cv,
-                    e_reference,
-                    e_cv,
-                    "px",
-                ),
-            ]
+            rows += _kernel_and_array_api_rows(
+                operation,
+                size_text,
+                (t_camgeo, e_camgeo),
+                (t_reference, e_reference),
+                (reference, t_cv, e_cv),
+            )
     return rows
 
 

@@ -349,9 +349,11 @@ void KannalaBrandt::solve_angles(const Pair* xd, const Pair* yd, Pair* w, Pair* 
   }
 }
 
-bool KannalaBrandt::unproject(const double* pixels, std::int64_t n, double* rays,
-                              bool* valid) const {
-  const Pair c = Pair{cx_, cy_}, skew = splat(skew_), fx = splat(fx_), fy = splat(fy_);
+// The inverse over [0, n) in blocks of kLanes points: load(a, b, &xd, &yd) reads points a
+// and b as a pair of distorted normalized points and returns their x - x probe (see
+// run_chunks); store(i, xd, yd, w, m, valid) writes point i from solve_angles' results.
+template <typename Load, typename Store>
+bool KannalaBrandt::invert(std::int64_t n, const Load& load, const Store& store) const {
   return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
     Pair probe = splat(0.0);
     for (std::int64_t i0 = begin; i0 < end; i0 += kLanes) {
@@ -360,78 +362,75 @@ bool KannalaBrandt::unproject(const double* pixels, std::int64_t n, double* rays
       Mask ok[kPairs];
       for (int p = 0; p < kPairs; ++p) {
         // A short block repeats its last point.
-        const std::int64_t a = i0 + std::min(2 * p, count - 1);
-        const std::int64_t b = i0 + std::min(2 * p + 1, count - 1);
-        const Pair first = Pair{pixels[2 * a], pixels[2 * a + 1]} - c;
-        const Pair second = Pair{pixels[2 * b], pixels[2 * b + 1]} - c;
-        probe += (first - first) + (second - second);
-        yd[p] = Pair{first[1], second[1]} / fy;
-        const Pair u = Pair{first[0], second[0]};
-        xd[p] = has_skew_ ? (u - skew * yd[p]) / fx : u / fx;
+        probe += load(i0 + std::min(2 * p, count - 1), i0 + std::min(2 * p + 1, count - 1),
+                      &xd[p], &yd[p]);
       }
       solve_angles(xd, yd, w, m, ok);
       for (int l = 0; l < count; ++l) {
-        const double wl = w[l / 2][l % 2];
-        double sinc, cos_theta;
-        if (wl < kSeriesTheta2) {
-          sinc = 1 - wl / 6 * (1 - wl / 20 * (1 - wl / 42));
-          cos_theta = 1 - wl / 2 * (1 - wl / 12 * (1 - wl / 30));
-        } else {
-          const double theta = std::sqrt(wl);
-          sinc = std::sin(theta) / theta;
-          cos_theta = std::cos(theta);
-        }
-        const double factor = sinc * m[l / 2][l % 2];  // sin(theta) / theta_d
-        const std::int64_t i = i0 + l;
-        rays[3 * i] = factor * xd[l / 2][l % 2];
-        rays[3 * i + 1] = factor * yd[l / 2][l % 2];
-        rays[3 * i + 2] = cos_theta;
-        valid[i] = ok[l / 2][l % 2] != 0;
+        const int p = l / 2, h = l % 2;
+        store(i0 + l, xd[p][h], yd[p][h], w[p][h], m[p][h], ok[p][h] != 0);
       }
     }
     return probe[0] + probe[1];
   });
 }
 
+bool KannalaBrandt::unproject(const double* pixels, std::int64_t n, double* rays,
+                              bool* valid) const {
+  const Pair c = Pair{cx_, cy_}, skew = splat(skew_), fx = splat(fx_), fy = splat(fy_);
+  const auto load = [&](std::int64_t a, std::int64_t b, Pair* xd, Pair* yd) {
+    const Pair first = Pair{pixels[2 * a], pixels[2 * a + 1]} - c;
+    const Pair second = Pair{pixels[2 * b], pixels[2 * b + 1]} - c;
+    *yd = Pair{first[1], second[1]} / fy;
+    const Pair u = Pair{first[0], second[0]};
+    *xd = has_skew_ ? (u - skew * *yd) / fx : u / fx;
+    return (first - first) + (second - second);
+  };
+  const auto store = [&](std::int64_t i, double xd, double yd, double w, double m, bool ok) {
+    double sinc, cos_theta;
+    if (w < kSeriesTheta2) {
+      sinc = 1 - w / 6 * (1 - w / 20 * (1 - w / 42));
+      cos_theta = 1 - w / 2 * (1 - w / 12 * (1 - w / 30));
+    } else {
+      const double theta = std::sqrt(w);
+      sinc = std::sin(theta) / theta;
+      cos_theta = std::cos(theta);
+    }
+    const double factor = sinc * m;  // sin(theta) / theta_d
+    rays[3 * i] = factor * xd;
+    rays[3 * i + 1] = factor * yd;
+    rays[3 * i + 2] = cos_theta;
+    valid[i] = ok;
+  };
+  return invert(n, load, store);
+}
+
 bool KannalaBrandt::undistort(const double* distorted, std::int64_t n, double* normalized,
                               bool* valid) const {
-  return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
-    Pair probe = splat(0.0);
-    for (std::int64_t i0 = begin; i0 < end; i0 += kLanes) {
-      const int count = static_cast<int>(std::min<std::int64_t>(kLanes, end - i0));
-      Pair xd[kPairs], yd[kPairs], w[kPairs], m[kPairs];
-      Mask ok[kPairs];
-      for (int p = 0; p < kPairs; ++p) {
-        const std::int64_t a = i0 + std::min(2 * p, count - 1);
-        const std::int64_t b = i0 + std::min(2 * p + 1, count - 1);
-        xd[p] = Pair{distorted[2 * a], distorted[2 * b]};
-        yd[p] = Pair{distorted[2 * a + 1], distorted[2 * b + 1]};
-        probe += (xd[p] - xd[p]) + (yd[p] - yd[p]);
+  const auto load = [&](std::int64_t a, std::int64_t b, Pair* xd, Pair* yd) {
+    *xd = Pair{distorted[2 * a], distorted[2 * b]};
+    *yd = Pair{distorted[2 * a + 1], distorted[2 * b + 1]};
+    return (*xd - *xd) + (*yd - *yd);
+  };
+  const auto store = [&](std::int64_t i, double xd, double yd, double w, double m, bool ok) {
+    const bool in_plane = ok && w < kHalfPi * kHalfPi;
+    // tan(theta) / theta_d; directions at 90 degrees or more keep the distorted point.
+    double factor = 1.0;
+    if (in_plane) {
+      double tanc;
+      if (w < kSeriesTheta2) {
+        tanc = 1 + w * (1.0 / 3 + w * (2.0 / 15 + w * (17.0 / 315)));
+      } else {
+        const double theta = std::sqrt(w);
+        tanc = std::tan(theta) / theta;
       }
-      solve_angles(xd, yd, w, m, ok);
-      for (int l = 0; l < count; ++l) {
-        const double wl = w[l / 2][l % 2];
-        const bool in_plane = ok[l / 2][l % 2] != 0 && wl < kHalfPi * kHalfPi;
-        // tan(theta) / theta_d; directions at 90 degrees or more keep the distorted point.
-        double factor = 1.0;
-        if (in_plane) {
-          double tanc;
-          if (wl < kSeriesTheta2) {
-            tanc = 1 + wl * (1.0 / 3 + wl * (2.0 / 15 + wl * (17.0 / 315)));
-          } else {
-            const double theta = std::sqrt(wl);
-            tanc = std::tan(theta) / theta;
-          }
-          factor = tanc * m[l / 2][l % 2];
-        }
-        const std::int64_t i = i0 + l;
-        normalized[2 * i] = factor * xd[l / 2][l % 2];
-        normalized[2 * i + 1] = factor * yd[l / 2][l % 2];
-        valid[i] = in_plane;
-      }
+      factor = tanc * m;
     }
-    return probe[0] + probe[1];
-  });
+    normalized[2 * i] = factor * xd;
+    normalized[2 * i + 1] = factor * yd;
+    valid[i] = in_plane;
+  };
+  return invert(n, load, store);
 }
 
 void kannala_brandt_limits(const double* k, std::int64_t n, double* theta_max,

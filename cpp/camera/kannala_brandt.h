@@ -70,6 +70,8 @@ class KannalaBrandt {
   static constexpr int kPairs = kLanes / 2;
   void theta_of_radius(const Pair* target, Pair* theta, Mask* active) const;
   void solve_angles(const Pair* xd, const Pair* yd, Pair* w, Pair* m, Mask* valid) const;
+  template <typename Load, typename Store>
+  bool invert(std::int64_t n, const Load& load, const Store& store) const;
 
   double fx_, fy_, cx_, cy_, skew_;
   bool has_skew_;

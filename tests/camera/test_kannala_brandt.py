@@ -811,6 +811,22 @@ def test_kernels_take_point_batches_views_and_lists(rng):
     assert_close(fast[0].reshape(-1, 3), reference[0].reshape(-1, 3), 1e-13)
 
 
+def test_a_model_with_kernels_pickles_and_copies():
+    import copy
+    import pickle
+
+    model = KannalaBrandtModel(FOLDING)
+    pixels = np.array([[300.0, 200.0], [0.0, 0.0]])
+    rays, valid = model.unproject(pixels)
+    assert model._kernel_cache is not None
+    for clone in (pickle.loads(pickle.dumps(model)), copy.deepcopy(model), copy.copy(model)):
+        assert clone._kernel_cache is None
+        np.testing.assert_array_equal(clone.params, model.params)
+        np.testing.assert_array_equal(clone.unproject(pixels)[0], rays)
+        np.testing.assert_array_equal(clone.unproject(pixels)[1], valid)
+    assert model._kernel_cache is not None
+
+
 def test_kernels_refuse_non_finite_input_with_the_checked_path_errors():
     model = KannalaBrandtModel(FOLDING)
     for name, width in (

@@ -369,6 +369,12 @@ class KannalaBrandtModel(CameraModel):
                 raise ValueError(f"{name} must be > 0; got {values[where]:g}{at}")
         return self
 
+    def __getstate__(self):
+        """Pickled and copied without its compiled kernels (made again on first use)."""
+        state = super().__getstate__()
+        attributes, slots = state if isinstance(state, tuple) else (state, {})
+        return attributes, {**slots, "_kernel_cache": None}
+
     def with_params(self, params: Any) -> KannalaBrandtModel:
         return type(self)(params, skew=self._has_skew)
 

@@ -89,6 +89,8 @@ _TABLE_SIZE = 2048
 # Points per block in NumPy (see _blocked): 32768 float64 values are 256 kB,
 # so a block's temporaries stay in the caches.
 _BLOCK = 32768
+# The dtype of the arrays the compiled kernels take (native float64).
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _stop_gradient(array):
@@ -542,15 +544,17 @@ class KannalaBrandtModel(CameraModel):
     def _direct(self, name, data, width, check_finite, *shapes):
         if (
             type(data) is not np.ndarray
-            or data.dtype != np.float64
+            or data.dtype is not _FLOAT64
             or data.ndim < 2
             or data.shape[-1] != width
             or data.shape[-2] == 0
         ):
             return None
-        kernel = self._kernel(_backend.numpy_xp, data)
-        if kernel is None:
-            return None
+        kernel = self._kernel_cache
+        if kernel is None or _compiled.fast_path("camera") is None:
+            kernel = self._kernel(_backend.numpy_xp, data)
+            if kernel is None:
+                return None
         result, finite = _run(getattr(kernel, name), data, *shapes)
         return result if finite or not check_finite else None
 

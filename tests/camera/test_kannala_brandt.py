@@ -797,6 +797,7 @@ def test_kernels_take_point_batches_views_and_lists(rng):
         points[0, :, ::2],  # a strided view
         points[0, 0].tolist(),  # not an array: the checked path, then the kernel
         points[0, 0].astype(np.int64),
+        points[0, 0].astype(">f8"),  # not native: the array-API path
     ]
     for data in cases:
         batch = np.shape(data)[:-1]

@@ -470,10 +470,8 @@ class KannalaBrandtModel(CameraModel):
         k1, k2, k3, k4 = (params[..., i] for i in range(-4, 0))
         return fx, fy, cx, cy, skew, (k1, k2, k3, k4)
 
-    # The hooks: NumPy runs them over blocks of points ---------------------------------
-
-    # and the compiled kernels (cpp/camera/kannala_brandt.h) serve NumPy float64 calls on
-    # one set of intrinsics.
+    # The hooks: the compiled kernels (cpp/camera/kannala_brandt.h) serve float64 NumPy
+    # calls on one set of intrinsics; the array-API path the rest, NumPy over blocks -------
 
     def _project(self, xp, points, params):
         kernel = self._kernel(xp, points)
@@ -513,9 +511,9 @@ class KannalaBrandtModel(CameraModel):
         params = self._params
         if (
             xp is not _backend.numpy_xp
-            or data.dtype != np.float64
+            or data.dtype is not _FLOAT64
             or type(params) is not np.ndarray
-            or params.dtype != np.float64
+            or params.dtype is not _FLOAT64
             or params.ndim != 1
         ):
             return None

@@ -2,6 +2,7 @@
 #include <algorithm>
 
 #include "camera/kannala_brandt.h"
+#include "camera/kannala_brandt_limits.h"
 #include "common/ndarray.h"
 
 namespace camgeo {

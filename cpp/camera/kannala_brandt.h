@@ -17,9 +17,11 @@
 // library's atan2 / sin / cos / tan, the inverse to rounding (each point stops its
 // iteration on its own, not with its block).
 //
-// Preconditions (the Python side checks them): finite inputs, fx, fy > 0; theta_max is
+// Preconditions (the Python side checks them): fx, fy > 0 (non-finite inputs are
+// reported, see below, not refused); theta_max is
 // the first root of d theta_d / d theta in (0, pi] (pi when none) and radius_max =
-// theta_d(theta_max) > 0, as KannalaBrandtModel.max_angle / max_distorted_radius.
+// theta_d(theta_max) > 0, as KannalaBrandtModel.max_angle / max_distorted_radius
+// (camera/kannala_brandt_limits.h).
 #pragma once
 
 #include <cstdint>
@@ -83,16 +85,5 @@ class KannalaBrandt {
   int table_size_;
   std::vector<double> table_;
 };
-
-// Where the model's view ends, for each row of k (n, 4) = k1..k4: theta_max, the first
-// root in (0, pi) of d theta_d / d theta = 1 + 3 k1 theta^2 + ... + 9 k4 theta^8 (pi when
-// there is none), and radius_max = theta_d(theta_max) (kannala_brandt.py's
-// KannalaBrandtModel.max_angle and max_distorted_radius). In v = 1 / theta^2 the slope
-// becomes the monic v^4 + 3 k1 v^3 + 5 k2 v^2 + 7 k3 v + 9 k4, whose roots are the
-// eigenvalues of its companion matrix; the largest real v > 1 / pi^2 gives the first
-// root, which four Newton steps on the slope polish (a double root, a slope that only
-// touches zero, also ends the monotone range).
-void kannala_brandt_limits(const double* k, std::int64_t n, double* theta_max,
-                           double* radius_max);
 
 }  // namespace camgeo

@@ -42,6 +42,14 @@ bracket ``[0, theta_max]`` where the polynomial is monotone (bisection where
 a Newton step would leave it), run to rounding without gradients, then one
 Newton step with gradients gives the exact derivatives (implicit function
 theorem).
+
+Implementation. Float64 NumPy calls on a float64 model with one set of
+intrinsics run the compiled kernels of ``cpp/camera/kannala_brandt.h``
+(``camgeo._core.camera.KannalaBrandt``, one per model): the same formulas in
+the same order, the same iteration, tolerance and validity rules, each point
+stopping its iteration on its own. Torch, float32 and batched models take the
+array-API code of this module, which is also the reference the tests hold the
+kernels to (``with camgeo._compiled.references():``).
 """
 
 from __future__ import annotations
@@ -52,7 +60,7 @@ from typing import Any
 import array_api_compat
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays
 from camgeo.camera.model import CameraModel
 from camgeo.camera.registry import register_model
@@ -81,6 +89,8 @@ _TABLE_SIZE = 2048
 # Points per block in NumPy (see _blocked): 32768 float64 values are 256 kB,
 # so a block's temporaries stay in the caches.
 _BLOCK = 32768
+# The dtype of the arrays the compiled kernels take (native float64).
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _stop_gradient(array):
@@ -172,6 +182,30 @@ def _blocked(xp, block, data, params, trailing):
     )
 
 
+def _run(kernel, data, shape, *more):
+    """``kernel(flat, out, valid, *extra)`` on the points (..., N, D) of ``data``, flattened:
+    ``((out, valid, *extra), finite)`` with ``out`` (..., N) + shape, ``valid`` (..., N),
+    ``extra`` (..., N) + each of ``more``, and whether the kernel found every input finite."""
+    batch = data.shape[:-1]
+    if len(batch) != 1:
+        data = data.reshape(-1, data.shape[-1])
+    data = np.ascontiguousarray(data)
+    count = data.shape[0]
+    out = np.empty((count, *shape))
+    valid = np.empty(count, dtype=bool)
+    if more:
+        extra = [np.empty((count, *trailing)) for trailing in more]
+        finite = kernel(data, out, valid, *extra)
+    else:
+        extra = []
+        finite = kernel(data, out, valid)
+    if len(batch) != 1:
+        out = out.reshape(batch + shape)
+        valid = valid.reshape(batch)
+        extra = [e.reshape(batch + t) for e, t in zip(extra, more, strict=True)]
+    return (out, valid, *extra), finite
+
+
 def _assemble(xp, shape, entries, like):
     """An array ``shape`` (..., R, C) of zeros with ``entries[(r, c)]`` (...) filled in.
 
@@ -190,41 +224,6 @@ def _assemble(xp, shape, entries, like):
     if _backend.is_torch(out):
         return out.contiguous()
     return np.ascontiguousarray(out)
-
-
-def _max_angles(k: np.ndarray) -> np.ndarray:
-    """First root in (0, pi) of d theta_d / d theta for each row of k (..., 4); pi if none.
-
-    In v = 1 / theta^2 the slope polynomial 1 + 3 k1 w + 5 k2 w^2 + 7 k3 w^3
-    + 9 k4 w^4 becomes the monic v^4 + 3 k1 v^3 + 5 k2 v^2 + 7 k3 v + 9 k4, whose
-    roots are the eigenvalues of its companion matrix (batched, and well defined
-    whatever coefficients vanish). The smallest positive w is the largest v;
-    a few Newton steps on the slope polish it.
-    """
-    batch = k.shape[:-1]
-    k = k.reshape(-1, 4).astype(np.float64)
-    count = k.shape[0]
-    companion = np.zeros((count, 4, 4))
-    companion[:, 0, :] = -np.stack([3 * k[:, 0], 5 * k[:, 1], 7 * k[:, 2], 9 * k[:, 3]], -1)
-    companion[:, 1, 0] = companion[:, 2, 1] = companion[:, 3, 2] = 1.0
-    roots = np.linalg.eigvals(companion)
-    # A root is real when its imaginary part is at rounding level; a double root
-    # (a slope that touches zero) may come out with an imaginary part of order
-    # sqrt(eps), which is still taken as the end of the monotone range.
-    real = np.abs(roots.imag) <= 1e-6 * np.maximum(np.abs(roots), 1e-300)
-    v = np.where(real & (roots.real > 1 / np.pi**2), roots.real, -np.inf)
-    v_max = np.max(v, axis=-1)
-    has_root = np.isfinite(v_max)
-    theta = np.where(has_root, 1 / np.sqrt(np.where(has_root, v_max, 1.0)), np.pi)
-    k1, k2, k3, k4 = k.T
-    for _ in range(4):
-        w = theta * theta
-        slope = _slope(w, k1, k2, k3, k4)
-        curvature = theta * (6 * k1 + w * (20 * k2 + w * (42 * k3 + w * (72 * k4))))
-        step = slope / np.where(curvature != 0, curvature, 1.0)
-        ok = has_root & (curvature != 0) & (np.abs(step) < 1e-3 * theta)
-        theta = np.where(ok, theta - step, theta)
-    return np.minimum(theta, np.pi).reshape(batch)
 
 
 @register_model
@@ -269,13 +268,14 @@ class KannalaBrandtModel(CameraModel):
 
     name = "kannala_brandt"
 
-    __slots__ = ("_has_skew", "_limits_cache", "_inverse_cache")
+    __slots__ = ("_has_skew", "_limits_cache", "_inverse_cache", "_kernel_cache")
 
     def __init__(self, params: Any, *, skew: bool = False):
         super().__init__(params, self.param_names_for(skew=skew))
         self._has_skew = bool(skew)
         self._limits_cache = None
         self._inverse_cache = None
+        self._kernel_cache = None
 
     @staticmethod
     def param_names_for(*, skew: bool = False) -> tuple[str, ...]:
@@ -371,6 +371,12 @@ class KannalaBrandtModel(CameraModel):
                 raise ValueError(f"{name} must be > 0; got {values[where]:g}{at}")
         return self
 
+    def __getstate__(self):
+        """Pickled and copied without its compiled kernels (made again on first use)."""
+        state = super().__getstate__()
+        attributes, slots = state if isinstance(state, tuple) else (state, {})
+        return attributes, {**slots, "_kernel_cache": None}
+
     def with_params(self, params: Any) -> KannalaBrandtModel:
         return type(self)(params, skew=self._has_skew)
 
@@ -391,12 +397,19 @@ class KannalaBrandtModel(CameraModel):
     # The field of view ----------------------------------------------------------
 
     def _limits_numpy(self) -> tuple[np.ndarray, np.ndarray]:
-        """(theta_max, theta_d(theta_max)) in float64 NumPy, shape ``self.shape``; cached."""
+        """(theta_max, theta_d(theta_max)) in float64 NumPy, shape ``self.shape``; cached.
+
+        For every backend from the compiled ``kannala_brandt_limits``: the first root in
+        (0, pi) of d theta_d / d theta (pi if none) from the eigenvalues of the companion
+        matrix of the slope polynomial in 1 / theta^2, polished by Newton.
+        """
         if self._limits_cache is None:
-            k = _backend.to_numpy(self.distortion).astype(np.float64)
-            theta_max = _max_angles(k)
-            w = theta_max * theta_max
-            radius = theta_max * _poly(w, *np.moveaxis(k, -1, 0))
+            k = np.ascontiguousarray(_backend.to_numpy(self.distortion), dtype=np.float64)
+            theta_max = np.empty(k.shape[:-1])
+            radius = np.empty(k.shape[:-1])
+            _compiled.core("camera").kannala_brandt_limits(
+                k.reshape(-1, 4), theta_max.reshape(-1), radius.reshape(-1)
+            )
             self._limits_cache = (theta_max, radius)
         return self._limits_cache
 
@@ -457,22 +470,122 @@ class KannalaBrandtModel(CameraModel):
         k1, k2, k3, k4 = (params[..., i] for i in range(-4, 0))
         return fx, fy, cx, cy, skew, (k1, k2, k3, k4)
 
-    # The hooks: NumPy runs them over blocks of points ---------------------------------
+    # The hooks: the compiled kernels (cpp/camera/kannala_brandt.h) serve float64 NumPy
+    # calls on one set of intrinsics; the array-API path the rest, NumPy over blocks -------
 
     def _project(self, xp, points, params):
+        kernel = self._kernel(xp, points)
+        if kernel is not None:
+            return _run(kernel.project, points, (2,))[0]
         return _blocked(xp, self._project_block, points, params, (1, 0))
 
     def _project_jacobians(self, xp, points, params):
+        kernel = self._kernel(xp, points)
+        if kernel is not None:
+            shapes = ((2,), (2, 3), (2, self.num_params))
+            return _run(kernel.project_jacobians, points, *shapes)[0]
         return _blocked(xp, self._project_jacobians_block, points, params, (1, 0, 2, 2))
 
     def _unproject(self, xp, pixels, params):
+        kernel = self._kernel(xp, pixels)
+        if kernel is not None:
+            return _run(kernel.unproject, pixels, (3,))[0]
         return _blocked(xp, self._unproject_block, pixels, params, (1, 0))
 
     def _distort(self, xp, normalized, params):
+        kernel = self._kernel(xp, normalized)
+        if kernel is not None:
+            return _run(kernel.distort, normalized, (2,))[0]
         return _blocked(xp, self._distort_block, normalized, params, (1, 0))
 
     def _undistort(self, xp, distorted, params):
+        kernel = self._kernel(xp, distorted)
+        if kernel is not None:
+            return _run(kernel.undistort, distorted, (2,))[0]
         return _blocked(xp, self._undistort_block, distorted, params, (1, 0))
+
+    def _kernel(self, xp, data):
+        """The compiled kernels of this model (``camgeo._core.camera.KannalaBrandt``, made
+        once) where they serve the call: float64 NumPy data and model, one set of
+        intrinsics (the array-API path takes torch, float32 and batched models); else None."""
+        params = self._params
+        if (
+            xp is not _backend.numpy_xp
+            or data.dtype is not _FLOAT64
+            or type(params) is not np.ndarray
+            or params.dtype is not _FLOAT64
+            or params.ndim != 1
+        ):
+            return None
+        core = _compiled.fast_path("camera")
+        if core is None:
+            return None
+        kernel = self._kernel_cache
+        if kernel is None:
+            theta_max, radius_max = self._limits_numpy()
+            kernel = core.KannalaBrandt(
+                np.ascontiguousarray(params),
+                float(theta_max),
+                float(radius_max),
+                _MAX_NEWTON_STEPS,
+                math.sqrt(float(np.finfo(np.float64).eps)),
+                _TABLE_SIZE,
+            )
+            self._kernel_cache = kernel
+        return kernel
+
+    # The public maps: a float64 NumPy array on the kernels' model goes to them directly,
+    # its shape checked here and its values by the kernel (which reports non-finite input);
+    # anything else, and any input they refuse, takes CameraModel's checked path (and its
+    # errors).
+
+    def _direct(self, name, data, width, check_finite, *shapes):
+        if (
+            type(data) is not np.ndarray
+            or data.dtype is not _FLOAT64
+            or data.ndim < 2
+            or data.shape[-1] != width
+            or data.shape[-2] == 0
+        ):
+            return None
+        kernel = self._kernel_cache
+        if kernel is None or _compiled.fast_path("camera") is None:
+            kernel = self._kernel(_backend.numpy_xp, data)
+            if kernel is None:
+                return None
+        result, finite = _run(getattr(kernel, name), data, *shapes)
+        return result if finite or not check_finite else None
+
+    def project(self, points_cam: Any, *, check_finite: bool = True):
+        result = self._direct("project", points_cam, 3, check_finite, (2,))
+        if result is None:
+            return super().project(points_cam, check_finite=check_finite)
+        return result
+
+    def project_with_jacobians(self, points_cam: Any, *, check_finite: bool = True):
+        shapes = ((2,), (2, 3), (2, self.num_params))
+        result = self._direct("project_jacobians", points_cam, 3, check_finite, *shapes)
+        if result is None:
+            return super().project_with_jacobians(points_cam, check_finite=check_finite)
+        return result
+
+    def unproject(self, pixels: Any, *, check_finite: bool = True):
+        result = self._direct("unproject", pixels, 2, check_finite, (3,))
+        if result is None:
+            return super().unproject(pixels, check_finite=check_finite)
+        return result
+
+    def distort(self, normalized: Any, *, check_finite: bool = True):
+        result = self._direct("distort", normalized, 2, check_finite, (2,))
+        if result is None:
+            return super().distort(normalized, check_finite=check_finite)
+        return result
+
+    def undistort(self, distorted: Any, *, check_finite: bool = True):
+        result = self._direct("undistort", distorted, 2, check_finite, (2,))
+        if result is None:
+            return super().undistort(distorted, check_finite=check_finite)
+        return result
 
     # Projection -------------------------------------------------------------------
 
@@ -662,3 +775,9 @@ class KannalaBrandtModel(CameraModel):
         # more (not on the plane z = 1) is the distorted point itself.
         factor = xp.where(valid, _tanc(xp, xp.where(valid, w, xp.zeros_like(w))) * m, 1)
         return xp.stack([factor * xd, factor * yd], axis=-1), valid
+
+
+# The public maps above only route the call: their documentation is CameraModel's.
+for _name in ("project", "project_with_jacobians", "unproject", "distort", "undistort"):
+    getattr(KannalaBrandtModel, _name).__doc__ = getattr(CameraModel, _name).__doc__
+del _name

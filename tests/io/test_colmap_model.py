@@ -270,3 +270,73 @@ def test_colmap_round_trip_keeps_any_pose(cam_from_world):
         again.cameras[0].cam_from_world, cam_from_world, rot_atol_rad=1e-12, trans_atol=1e-12
     )
     assert again.rms < 1e-6
+
+
+def _listing(folder):
+    return {path.name: path.read_bytes() for path in folder.iterdir()}
+
+
+@pytest.mark.parametrize("fail_at", range(len(COLMAP_MODEL_FILES) + 1))
+def test_write_colmap_model_keeps_the_old_model_on_a_full_disk(tmp_path, monkeypatch, fail_at):
+    """Issue 14 (B5): a full disk after the k-th file left a mixture of old and new files.
+
+    The writer fails with ENOSPC on its file number ``fail_at`` (half written),
+    or, for ``fail_at == 3``, in the rename that swaps the new folder in; the
+    old model must read back unchanged and no temporary folder may be left.
+    """
+    import errno
+    import os
+
+    from camgeo.io import colmap_model
+
+    folder = tmp_path / "sparse"
+    folder.mkdir()
+    old = synthetic_model(1)
+    write_colmap_model(folder, old)
+    before = _listing(folder)
+    real_write, real_rename = colmap_model.write_text_atomic, os.rename
+    calls = []
+
+    def full_disk(path, text, **kwargs):
+        calls.append(path)
+        if len(calls) > fail_at:
+            with open(path, "w", encoding="utf-8") as file:
+                file.write(text[: len(text) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device", os.fspath(path))
+        return real_write(path, text, **kwargs)
+
+    def failing_rename(source, destination):
+        if os.path.basename(os.fspath(source)).startswith(".sparse.new-"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_rename(source, destination)
+
+    monkeypatch.setattr(colmap_model, "write_text_atomic", full_disk)
+    monkeypatch.setattr(os, "rename", failing_rename)
+    with pytest.raises(OSError, match="No space left"):
+        write_colmap_model(folder, synthetic_model(2))
+    assert _listing(folder) == before
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["sparse"]
+    assert_same_model(read_colmap_model(folder), old)
+
+
+def test_write_colmap_model_replaces_the_whole_model_and_keeps_other_files(tmp_path):
+    """Stale rigs, frames and binary files go with the old model; other entries stay."""
+    folder = tmp_path / "model"
+    folder.mkdir()
+    write_colmap_model(folder, synthetic_model(1))
+    for name in ("rigs.txt", "frames.txt", "cameras.bin", "images.bin", "points3D.bin"):
+        (folder / name).write_text("stale")
+    (folder / "notes.md").write_text("keep me")
+    (folder / "images").mkdir()
+    (folder / "images" / "a.jpg").write_bytes(b"jpg")
+    folder.chmod(0o750)
+    new = synthetic_model(2)
+    assert write_colmap_model(folder, new) == folder
+    assert sorted(path.name for path in folder.iterdir()) == sorted(
+        [*COLMAP_MODEL_FILES, "notes.md", "images"]
+    )
+    assert (folder / "notes.md").read_text() == "keep me"
+    assert (folder / "images" / "a.jpg").read_bytes() == b"jpg"
+    assert folder.stat().st_mode & 0o777 == 0o750
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["model"]
+    assert_same_model(read_colmap_model(folder), new)

@@ -30,14 +30,19 @@ not read (each image's pose in ``images.txt`` is its ``cam_from_world``), and
 COLMAP reads a folder without them as one trivial rig per camera. Writing
 needs every camera's image size (``WIDTH HEIGHT``) and image names without
 whitespace; points without colors are written black (0, 0, 0), with their mean
-reprojection error in ``ERROR`` (-1 where no observation projects). Each
-file is written through :func:`camgeo.io.atomic_write`; a malformed file
-raises a ValueError naming the file, the line and the field.
+reprojection error in ``ERROR`` (-1 where no observation projects). The
+model is written whole into a folder beside the target and swapped in, so
+that a full disk leaves the old model intact; a malformed file raises a
+ValueError naming the file, the line and the field.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
+import stat
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +60,15 @@ __all__ = ["COLMAP_MODEL_FILES", "read_colmap_model", "write_colmap_model"]
 
 #: The files of COLMAP's text model, in the order they are written.
 COLMAP_MODEL_FILES = ("cameras.txt", "images.txt", "points3D.txt")
+
+# What a COLMAP model folder may hold of the model itself (text or binary, rigs and frames of
+# newer versions): the writer replaces all of it, so that no stale file (COLMAP reads
+# ``*.bin`` before ``*.txt``) describes the old model beside the new one.
+_MODEL_ENTRIES = frozenset(
+    f"{stem}.{suffix}"
+    for stem in ("cameras", "images", "points3D", "rigs", "frames")
+    for suffix in ("txt", "bin")
+)
 
 # COLMAP's pixel (0, 0) is the corner of the top-left pixel, camgeo's its centre.
 _HALF_PIXEL = 0.5
@@ -361,8 +375,10 @@ def write_colmap_model(folder: str | os.PathLike, reconstruction: Reconstruction
     Parameters
     ----------
     folder : str or os.PathLike
-        An existing folder; ``cameras.txt``, ``images.txt`` and ``points3D.txt``
-        are replaced, each atomically.
+        An existing folder, whose parent must be writable: the model in it
+        (``cameras``, ``images``, ``points3D``, ``rigs`` and ``frames``, as
+        ``.txt`` or ``.bin``) is replaced as a whole by the three text files,
+        atomically (see Notes); its other entries are kept.
     reconstruction : Reconstruction
         Every camera needs an image size and a model COLMAP shares with
         camgeo (the smallest exact COLMAP model is chosen, e.g.
@@ -388,6 +404,12 @@ def write_colmap_model(folder: str | os.PathLike, reconstruction: Reconstruction
     same intrinsics and size share a COLMAP camera. Keypoints are the
     observations shifted by half a pixel (COLMAP's pixel centres lie at
     half-integers); ``ERROR`` is each point's mean reprojection error.
+
+    The whole model is written into a hidden folder beside ``folder``
+    (``.<name>.new-*``), which is then swapped in by renames: on a full disk
+    or any other failure the old model stays as it was, and the hidden folder
+    is removed. A crash during the swap itself (two renames) leaves the old
+    folder whole as ``.<name>.old-*`` beside it.
     """
     root = _folder(folder)
     if not isinstance(reconstruction, Reconstruction):
@@ -495,6 +517,46 @@ def write_colmap_model(folder: str | os.PathLike, reconstruction: Reconstruction
             *point_lines,
         ],
     }
-    for name in COLMAP_MODEL_FILES:
-        write_text_atomic(root / name, "\n".join(files[name]) + "\n")
+    _replace_model(root, {name: "\n".join(lines) + "\n" for name, lines in files.items()})
     return root
+
+
+def _replace_model(root: Path, texts: dict[str, str]) -> None:
+    """Swap a folder holding ``texts`` (file name -> text) in for ``root``, all or nothing.
+
+    The new model is written whole into a hidden folder beside ``root`` first:
+    a full disk or any other failure there leaves ``root`` as it was and the
+    hidden folder removed. Then ``root`` is renamed aside, the new folder
+    renamed into its place, the entries of the old folder that are not part
+    of a COLMAP model moved over, and the old folder removed; renames take
+    no space. A crash between the two renames leaves the old model whole in
+    ``.<name>.old-*`` beside ``root``.
+    """
+    target = Path(os.path.realpath(root))
+    parent = target.parent
+    staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{target.name}.new-"))
+    try:
+        for name in COLMAP_MODEL_FILES:
+            write_text_atomic(staging / name, texts[name])
+        os.chmod(staging, stat.S_IMODE(target.stat().st_mode))
+        backup = Path(tempfile.mkdtemp(dir=parent, prefix=f".{target.name}.old-"))
+        os.rmdir(backup)  # a free name beside the target, for the old folder
+        os.rename(target, backup)
+        try:
+            os.rename(staging, target)
+        except BaseException:
+            os.rename(backup, target)
+            raise
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    for entry in backup.iterdir():
+        if entry.name not in _MODEL_ENTRIES:
+            os.rename(entry, target / entry.name)
+    shutil.rmtree(backup, ignore_errors=True)
+    with contextlib.suppress(OSError):
+        fd = os.open(parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)  # makes the renames durable
+        finally:
+            os.close(fd)

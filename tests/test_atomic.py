@@ -126,3 +126,37 @@ def test_write_helpers_reject_the_wrong_payload(tmp_path):
     with pytest.raises(TypeError, match="data must be bytes-like"):
         write_bytes_atomic(tmp_path / "a.bin", "x")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_write_into_a_missing_folder_names_the_target(tmp_path):
+    """Issue 14: the error named the hidden temporary file, not the file being written."""
+    target = tmp_path / "missing" / "camera.json"
+    with pytest.raises(FileNotFoundError) as raised:
+        write_text_atomic(target, "x")
+    assert raised.value.filename == str(target)
+    assert str(target) in str(raised.value) and ".tmp" not in str(raised.value)
+    assert "missing" in str(raised.value)
+
+
+def test_a_full_disk_names_the_target(tmp_path, monkeypatch):
+    """ENOSPC while flushing (no file name in the error) comes back naming the target."""
+    import errno
+
+    from camgeo.io import atomic
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(atomic.os, "fsync", full)
+    target = tmp_path / "a.txt"
+    with pytest.raises(OSError, match="No space left on device") as raised:
+        write_text_atomic(target, "x")
+    assert raised.value.errno == errno.ENOSPC and raised.value.filename == str(target)
+    assert sorted(tmp_path.iterdir()) == []
+
+
+def test_an_error_about_another_file_is_left_alone(tmp_path):
+    with pytest.raises(FileNotFoundError) as raised:
+        with atomic_write(tmp_path / "a.txt") as file:
+            file.write(open(tmp_path / "other.txt").read())  # noqa: SIM115
+    assert raised.value.filename == str(tmp_path / "other.txt")

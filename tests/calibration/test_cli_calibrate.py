@@ -182,3 +182,35 @@ def test_demo_output_created(tmp_path, capsys):
     capsys.readouterr()
     assert (target / "calibration.yml").is_file()
     shutil.rmtree(target)
+
+
+def test_a_full_disk_names_the_file_being_written(tmp_path, monkeypatch, capsys):
+    """Issue 14: the disk-full message names calibration.yml, not a hidden temporary file."""
+    import errno
+    from types import SimpleNamespace
+
+    from camgeo import create_camera
+    from camgeo.cli import calibrate as calibrate_command
+    from camgeo.io import atomic
+
+    def write_demo(args):
+        result = SimpleNamespace(
+            camera=create_camera(fx=500.0, image_size=(640, 480)),
+            rms_px=0.3,
+            rms_per_view_px=np.array([0.3]),
+            cams_from_target=None,
+        )
+        calibrate_command._write(args, result, None, None)
+        return 0
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(calibrate_command, "_run_demo", write_demo)
+    monkeypatch.setattr(atomic.os, "fsync", full)
+    code = main(["calibrate", "--demo", "--no-report", "--output", str(tmp_path)])
+    line = _one_error_line(capsys.readouterr())
+    assert code == 1
+    assert "No space left on device" in line and str(tmp_path / "calibration.yml") in line
+    assert ".tmp" not in line
+    assert list(tmp_path.iterdir()) == []

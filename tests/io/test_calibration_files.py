@@ -392,6 +392,18 @@ def _edited(**changes):
             _edited(params={"fy": 1.0, "fx": 1.0, "cx": 0.0, "cy": 0.0}),
             r"bad\.json: params must be fx, fy, cx, cy for the 'pinhole' model",
         ),
+        (
+            _edited(params={"fx": 500.0, "cx": 320.0, "cy": 240.0}),
+            r"bad\.json: params\.fy is missing \(the 'pinhole' model needs fx, fy, cx, cy\)",
+        ),
+        (
+            _edited(params={"fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0, "zz": 1.0}),
+            r"bad\.json: params\.zz is not a parameter of the 'pinhole' model",
+        ),
+        (
+            _edited(params={"fx": 500.0, "fy": 500.0, "cx": 5000.0, "cy": 240.0}),
+            r"bad\.json: cx must lie in the image, \[-0\.5, 639\.5\] for width 640; got 5000",
+        ),
         (_edited(image_size=[640]), r"bad\.json: image_size must be \[width, height\]"),
         (
             _edited(cam_from_world={"rotation": [[1, 0], [0, 1]], "translation": [0, 0, 0]}),
@@ -410,6 +422,9 @@ def _edited(**changes):
         "focal",
         "count",
         "order",
+        "missing-fy",
+        "unknown-param",
+        "principal-point",
         "size",
         "pose-shape",
         "format",
@@ -423,6 +438,17 @@ def test_malformed_json_files_are_refused(tmp_path, text, pattern):
     path.write_text(text)
     with pytest.raises(ValueError, match=pattern):
         load_camera(path)
+
+
+def test_load_camera_validates_as_create_camera_does(tmp_path):
+    """Issue 14: cx = 5000 in a 640 x 480 image loaded, though create_camera refuses it."""
+    with pytest.raises(ValueError, match="cx must lie in the image") as created:
+        create_camera(fx=500.0, cx=5000.0, cy=240.0, image_size=(640, 480))
+    path = tmp_path / "bad.json"
+    path.write_text(_edited(params={"fx": 500.0, "fy": 500.0, "cx": 5000.0, "cy": 240.0}))
+    with pytest.raises(ValueError) as loaded:
+        load_camera(path)
+    assert str(loaded.value) == f"{path}: {created.value}"
 
 
 def test_good_json_fixture_loads(tmp_path):
@@ -491,3 +517,11 @@ def test_writer_failure_mid_write_keeps_old_file(tmp_path, rng, monkeypatch):
     monkeypatch.undo()
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["camera.yml"]
+
+
+def test_save_camera_into_a_missing_folder_names_the_target(tmp_path, rng):
+    """Issue 14: the error named the hidden temporary file beside the target."""
+    target = tmp_path / "missing" / "camera.json"
+    with pytest.raises(FileNotFoundError) as raised:
+        save_camera(target, _pinhole(rng, 5))
+    assert str(target) in str(raised.value) and ".tmp" not in str(raised.value)

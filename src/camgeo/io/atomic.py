@@ -11,6 +11,7 @@ in the target's own folder.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -58,6 +59,19 @@ def _fsync_folder(folder: Path) -> None:
         os.close(fd)
 
 
+def _naming(error: OSError, path: Any, temporary: str | None = None) -> OSError:
+    """``error`` naming the target ``path`` where it named the temporary file or no file.
+
+    An error about another file (one the caller's block opened) is left alone.
+    """
+    if error.errno is None or error.filename not in (None, temporary):
+        return error
+    try:
+        return type(error)(error.errno, error.strerror, os.fspath(path))
+    except Exception:  # a subclass with another constructor: keep it as it is
+        return error
+
+
 @contextlib.contextmanager
 def atomic_write(
     path: str | os.PathLike,
@@ -101,8 +115,10 @@ def atomic_write(
     TypeError
         If ``path`` is not a str or path.
     OSError
-        If the folder does not exist or is not writable, or ``path`` is a
-        folder (``IsADirectoryError``).
+        If the folder does not exist (``FileNotFoundError``) or is not
+        writable, the disk is full, or ``path`` is a folder
+        (``IsADirectoryError``); the error's ``filename`` is ``path`` (never
+        the temporary file), so its message names the target.
 
     Examples
     --------
@@ -118,8 +134,20 @@ def atomic_write(
     if binary and (encoding is not None or newline is not None):
         raise ValueError(f"encoding and newline must be None in binary mode; got mode {mode!r}")
     target = _target(path)
+    if not target.parent.is_dir():
+        raise FileNotFoundError(
+            errno.ENOENT, f"No such folder to write into: {target.parent}", os.fspath(path)
+        )
     existing = target.stat().st_mode & 0o7777 if target.exists() else None
-    fd, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        fd, temporary = tempfile.mkstemp(
+            dir=target.parent, prefix=f".{target.name}.", suffix=".tmp"
+        )
+    except OSError as error:
+        named = _naming(error, path, error.filename)
+        if named is error:
+            raise
+        raise named from error
     try:
         if binary:
             file = os.fdopen(fd, "wb")
@@ -136,10 +164,13 @@ def atomic_write(
             os.fsync(file.fileno())
         os.chmod(temporary, existing if existing is not None else 0o666 & ~_umask())
         os.replace(temporary, target)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
-        raise
+        named = _naming(error, path, temporary) if isinstance(error, OSError) else error
+        if named is error:
+            raise
+        raise named from error
     _fsync_folder(target.parent)
 
 

@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo.camera.camera import Camera
+from camgeo.camera.camera import Camera, create_camera
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, PinholeModel
@@ -474,6 +474,26 @@ def _build_camera(fields: _Fields, name: str, values: dict, image_size, pose) ->
     cls = model_class(name)
     names = tuple(values)
     skew = "skew" in names
+    if cls is PinholeModel:
+        known = PinholeModel.param_names_for(max(DISTORTION_COUNTS), skew=True)
+        required = PinholeModel.param_names_for(0, skew=skew)
+    elif cls is KannalaBrandtModel:
+        known = KannalaBrandtModel.param_names_for(skew=True)
+        required = KannalaBrandtModel.param_names_for(skew=skew)
+    else:
+        known = required = cls.param_names_for()
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise fields.fail(
+            f"params.{unknown[0]}",
+            f"is not a parameter of the {name!r} model (its parameters: {', '.join(known)})",
+        )
+    missing = [n for n in required if n not in values]
+    if missing:
+        raise fields.fail(
+            f"params.{missing[0]}",
+            f"is missing (the {name!r} model needs {', '.join(required)})",
+        )
     for focal in ("fx", "fy"):
         if focal in values and not values[focal] > 0:
             raise fields.fail(focal, f"must be > 0; got {values[focal]:g}")
@@ -500,7 +520,10 @@ def _build_camera(fields: _Fields, name: str, values: dict, image_size, pose) ->
         model = KannalaBrandtModel(params, skew=skew)
     else:
         model = cls(params)
-    return Camera(model, pose, image_size)
+    try:  # the checks of create_camera, so that a file holds no camera it would refuse
+        return create_camera(model, image_size=image_size, cam_from_world=pose)
+    except ValueError as error:
+        raise ValueError(f"{fields.label}: {error}") from None
 
 
 def _image_size(fields: _Fields, width: Any, height: Any, names=("image_width", "image_height")):

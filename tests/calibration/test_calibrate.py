@@ -207,7 +207,8 @@ def test_calibrate_camera_degenerate_views_give_a_reason():
     flat_rotations = [so3.exp(np.array([0.0, 0.0, a])) for a in (0.0, 0.5, 1.5, -1.0)]
     board = Chessboard((9, 6), 0.04).points_target
     model = PinholeModel.from_intrinsics(800.0, 810.0, 640.0, 360.0)
-    flat = [np.asarray(model.project(board @ r.T + [-0.16, -0.1, 0.7])[0]) for r in flat_rotations]
+    centred = board - [0.16, 0.1, 0.0]  # turned about its centre, the board stays in the image
+    flat = [np.asarray(model.project(centred @ r.T + [0.0, 0.0, 0.7])[0]) for r in flat_rotations]
     fronto = calibrate_camera([board] * 4, flat, (1280, 720))
     assert not fronto.success and "do not determine the parameters" in fronto.reason
     assert not fronto.initial.success and "CalibrationResult(success=False" in repr(fronto)
@@ -222,6 +223,25 @@ def test_calibrate_camera_degenerate_views_give_a_reason():
 
 
 # Broken contracts raise -----------------------------------------------------------------
+
+
+def test_calibrate_camera_refuses_corners_outside_the_image():
+    """Issue 14: image_size (100, 100) with corners out to x = 500 calibrated with cx = 321."""
+    from camgeo.calibration import initialize_pinhole
+
+    views = _views(9, num_views=3)
+    points, pixels = views.points_target, views.pixels
+    assert max(float(p[:, 0].max()) for p in pixels) > 100
+    pattern = r"pixels\[0\] must lie in the image of image_size \(100, 100\).*image_size"
+    with pytest.raises(ValueError, match=pattern):
+        calibrate_camera(points, pixels, (100, 100))
+    with pytest.raises(ValueError, match=pattern):
+        initialize_pinhole(points, pixels, (100, 100))
+    # Corners on the image's border (to half a pixel) are in it.
+    width, height = views.image_size
+    edge = [p.copy() for p in pixels]
+    edge[0][0] = (-0.5, height - 0.5)
+    assert calibrate_camera(points, edge, views.image_size).camera is not None
 
 
 def test_calibrate_camera_rejects_bad_input():

@@ -19,8 +19,10 @@ TRUTH = Pose.exp([-0.12, 0.004, 0.01, 0.01, -0.03, 0.005], frames=("cam2", "cam1
 
 
 def _second_camera():
-    model = PinholeModel.from_intrinsics(780.0, 785.0, 630.0, 365.0, (-0.2, 0.05, -1e-3, 2e-4, 0.0))
-    return Camera(model, image_size=(1280, 720))
+    # A larger image than the first camera's, so that the corners of views made for the
+    # first (up to 250 px off the second's side: it looks from 0.12 m aside) lie in its image.
+    model = PinholeModel.from_intrinsics(780.0, 785.0, 880.0, 415.0, (-0.2, 0.05, -1e-3, 2e-4, 0.0))
+    return Camera(model, image_size=(1780, 820))
 
 
 def _stereo_views(rng, noise_px=0.0, num_views=8):

@@ -89,3 +89,26 @@ def check_image_size(value: Any, *, required: bool = True) -> tuple[int, int] | 
             raise ValueError(f"image_size must be positive; got {tuple(value)!r}")
         out.append(int(item))
     return out[0], out[1]
+
+
+def check_pixels_in_image(name: str, pixels: list[np.ndarray], size: tuple[int, int]) -> None:
+    """Refuse detected corners outside the image (a wrong ``image_size``, or wrong units).
+
+    The image covers ``[-0.5, width - 0.5] x [-0.5, height - 0.5]`` (pixel centres at
+    integers); corners found in an image lie in it, so one outside means that
+    ``image_size`` is not the size of the images the corners come from.
+    """
+    width, height = size
+    for i, view in enumerate(pixels):
+        outside = (
+            (view[:, 0] < -0.5) | (view[:, 0] > width - 0.5)
+            | (view[:, 1] < -0.5) | (view[:, 1] > height - 0.5)
+        )  # fmt: skip
+        if outside.any():
+            k = int(np.argmax(outside))
+            raise ValueError(
+                f"{name}[{i}] must lie in the image of image_size ({width}, {height}), "
+                f"u in [-0.5, {width - 0.5:g}] and v in [-0.5, {height - 0.5:g}]; got "
+                f"({view[k, 0]:g}, {view[k, 1]:g}) at row {k} ({int(outside.sum())} of them "
+                "outside: is image_size the (width, height) of the images?)"
+            )

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from camgeo._validation import check_choice
-from camgeo.calibration._views import check_image_size, check_views
+from camgeo.calibration._views import check_image_size, check_pixels_in_image, check_views
 from camgeo.calibration.init import (
     InitialCalibration,
     _initialize_fisheye,
@@ -634,8 +634,10 @@ def calibrate_camera(
     ------
     ValueError
         Mismatched numbers of views or of points in a view, fewer than 4
-        points in a view, NaN, points off the plane z = 0, an unknown model,
-        coefficient count or parameter name, a fixed focal length without a guess.
+        points in a view, NaN, points off the plane z = 0, pixels outside the
+        image of ``image_size`` (corners are found inside their image, so
+        this is a wrong ``image_size``), an unknown model, coefficient count
+        or parameter name, a fixed focal length without a guess.
     TypeError
         Arguments of the wrong type.
 
@@ -653,6 +655,7 @@ def calibrate_camera(
     """
     points, observed = check_views(points_target, pixels, check_finite=check_finite)
     size = check_image_size(image_size)
+    check_pixels_in_image("pixels", observed, size)
     cls, nd, has_skew, guess_model = _structure(model, num_distortion, skew, guess)
     names = _param_names(cls, nd, has_skew)
     fixed, aspect = _fixed_names(fix, names)

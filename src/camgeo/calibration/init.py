@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from camgeo._validation import check_positive
-from camgeo.calibration._views import check_image_size, check_views
+from camgeo.calibration._views import check_image_size, check_pixels_in_image, check_views
 from camgeo.camera.camera import Camera
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import PinholeModel
@@ -406,6 +406,7 @@ def initialize_pinhole(
     size, aspect_ratio, principal_point = _check_options(
         image_size, aspect_ratio, principal_point, num_radial, 3
     )
+    check_pixels_in_image("pixels", observed, size)
     if not isinstance(zero_skew, bool):
         raise TypeError(f"zero_skew must be a bool; got {type(zero_skew).__name__}")
     if aspect_ratio is not None and not zero_skew:
@@ -620,6 +621,7 @@ def initialize_fisheye(
     size, aspect_ratio, principal_point = _check_options(
         image_size, aspect_ratio, principal_point, num_radial, 4
     )
+    check_pixels_in_image("pixels", observed, size)
     return _initialize_fisheye(points, observed, size, aspect_ratio, principal_point, num_radial)
 
 

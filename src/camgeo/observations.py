@@ -21,7 +21,7 @@ import numpy as np
 from camgeo import _backend
 from camgeo._validation import check_same_size, shape_text
 
-__all__ = ["Observations"]
+__all__ = ["Observations", "check_observation_counts"]
 
 
 def _to_numpy(name: str, value: Any, kind: str, spec: str) -> np.ndarray:
@@ -595,3 +595,28 @@ def _check_item(name: str, value: Any, count: int, count_name: str) -> int:
     if not 0 <= value < count:
         raise ValueError(f"{name} must be in [0, {count_name}={count}); got {value}")
     return int(value)
+
+
+def check_observation_counts(
+    observations: Observations, *, num_points: int | None = None, num_images: int | None = None
+) -> None:
+    """Refuse ``observations`` whose counts disagree with the points and cameras given.
+
+    A count that ``Observations`` inferred (``max(index) + 1``) may be smaller
+    than the number of points or cameras (the last ones unobserved); any
+    other count must equal it: ``observations.num_points=25 but points_world
+    has 20 points``.
+    """
+    for attribute, indices, given, what in (
+        ("num_points", observations.point_idx, num_points, "points_world has {} points"),
+        ("num_images", observations.image_idx, num_images, "cameras has {} cameras"),
+    ):
+        count = getattr(observations, attribute)
+        if given is None or count == given:
+            continue
+        inferred = int(indices.max()) + 1 if indices.size else 0
+        if count == inferred and count < given:
+            continue
+        raise ValueError(
+            f"observations.{attribute}={count} but {what.format(given)}; they must agree"
+        )

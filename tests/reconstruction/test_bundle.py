@@ -369,6 +369,26 @@ def test_bundle_adjust_rejects_unknown_cameras_and_points(scene):
         bundle_adjust(scene.cameras_start, scene.points_start[:100], obs)
 
 
+def test_bundle_adjust_refuses_observation_counts_that_disagree():
+    """Issue 14: Observations(num_points=25, num_images=5) for 20 points and 3 cameras passed."""
+    small = make_bundle_scene(3, num_cameras=3, num_points=20, max_views=None)
+    obs = small.observations
+    declared = Observations(obs.point_idx, obs.image_idx, obs.pixels, num_points=25, num_images=3)
+    with pytest.raises(
+        ValueError, match="observations.num_points=25 but points_world has 20 points"
+    ):
+        bundle_adjust(small.cameras_start, small.points_start, declared)
+    declared = Observations(obs.point_idx, obs.image_idx, obs.pixels, num_points=20, num_images=5)
+    with pytest.raises(ValueError, match="observations.num_images=5 but cameras has 3 cameras"):
+        bundle_adjust(small.cameras_start, small.points_start, declared)
+    # An inferred count (max index + 1) may fall short: the last point is simply not observed.
+    seen = obs.point_idx < 19
+    inferred = Observations(obs.point_idx[seen], obs.image_idx[seen], obs.pixels[seen])
+    assert inferred.num_points == 19
+    with pytest.warns(UserWarning, match="left out"):
+        assert bundle_adjust(small.cameras_start, small.points_start, inferred).success
+
+
 def test_bundle_adjust_rejects_non_finite_and_bad_shapes(scene):
     obs = scene.observations
     points = scene.points_start.copy()

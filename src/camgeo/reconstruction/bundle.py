@@ -58,7 +58,7 @@ from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
-from camgeo.observations import Observations
+from camgeo.observations import Observations, check_observation_counts
 from camgeo.optim import (
     ParameterBlock,
     Problem,
@@ -573,6 +573,7 @@ def bundle_adjust(
             f"observations.point_idx must be < the number of points in points_world "
             f"({num_points}); got {point_idx[k]} at position {k}"
         )
+    check_observation_counts(observations, num_points=num_points, num_images=num_cameras)
     check_choice("gauge", gauge, ("auto", "none"))
     check_positive("loss_scale", loss_scale)
     refine = tuple(refine_intrinsics)

@@ -7,6 +7,8 @@ that every broken contract reads the same way (DESIGN, "Bad input")::
     ValueError: pixels has N=99 but points_world has N=100
     ValueError: points_world must have N >= 1; got N=0
     ValueError: points_world must be finite; got 2 NaN or infinite values
+    ValueError: cameras[1].fx must be finite; got nan
+    ValueError: world_from_object.translation must be finite; got 1 NaN or infinite values
     TypeError: points_world must be a real-valued array; got dtype complex128
 
 Degenerate *data* is not handled here: estimators report it in their result
@@ -39,6 +41,10 @@ __all__ = [
     "check_count",
     "check_choice",
     "as_rng",
+    "check_finite",
+    "check_finite_params",
+    "check_finite_pose",
+    "check_finite_camera",
 ]
 
 _SPEC = re.compile(r"^\((.*)\)$")
@@ -158,6 +164,48 @@ def _check_finite(name: str, xp, array) -> None:
     count = int(xp.sum(xp.astype(~xp.isfinite(array), xp.int64)))
     if count:
         raise ValueError(f"{name} must be finite; got {count} NaN or infinite values")
+
+
+def check_finite(name: str, array: Any, xp=None) -> None:
+    """Refuse NaN and infinities in ``array`` (a NumPy array or a torch tensor), naming ``name``."""
+    _check_finite(name, xp if xp is not None else _backend.namespace(array), array)
+
+
+def check_finite_params(name: str, params: Any, param_names, xp=None) -> None:
+    """Refuse a NaN or infinite parameter of a vector ``(..., P)``, naming the parameter.
+
+    ``name`` is what holds the parameters (``"cameras[1]"``, or ``""`` for a
+    model's own call): ``cameras[1].fx must be finite; got nan``, with the batch
+    index where the parameters are batched.
+    """
+    xp = xp if xp is not None else _backend.namespace(params)
+    try:
+        _check_finite("params", xp, params)
+        return
+    except ValueError:
+        pass
+    values = np.asarray(_backend.to_numpy(params), dtype=np.float64)
+    first = np.argwhere(~np.isfinite(values))[0]
+    *where, j = (int(i) for i in first)
+    at = f" at index {tuple(where)}" if where else ""
+    label = f"{name}.{param_names[j]}" if name else param_names[j]
+    raise ValueError(f"{label} must be finite; got {values[tuple(first)]}{at}")
+
+
+def check_finite_pose(name: str, pose: Any) -> None:
+    """Refuse NaN and infinities in a ``Pose``: ``world_from_object.translation must be finite``."""
+    for part in ("rotation", "translation"):
+        check_finite(f"{name}.{part}", getattr(pose, part))
+
+
+def check_finite_camera(name: str, camera: Any) -> None:
+    """Refuse NaN and infinities in a ``Camera``'s parameters or pose, naming the element.
+
+    ``cameras[1].fx must be finite; got nan``, ``camera.cam_from_world.rotation must be ...``.
+    """
+    model = camera.model
+    check_finite_params(name, model.params, model.param_names)
+    check_finite_pose(f"{name}.cam_from_world", camera.cam_from_world)
 
 
 def as_float_arrays(

@@ -216,7 +216,7 @@ def test_rejects_unknown_names_and_wrong_counts():
         model_from_colmap("SIMPLE_PINHOLE", [500.0, 320.0, 240.0, 0.1])
     with pytest.raises(ValueError, match="params must have 12 values .* FULL_OPENCV; got 8"):
         model_from_colmap("FULL_OPENCV", np.ones(8))
-    with pytest.raises(ValueError, match="params must be finite"):
+    with pytest.raises(ValueError, match="fy must be finite; got nan"):
         model_from_colmap("PINHOLE", [500.0, np.nan, 320.0, 240.0])
     with pytest.raises(ValueError, match="params must have P >= 1"):
         model_from_colmap("PINHOLE", np.zeros(0))

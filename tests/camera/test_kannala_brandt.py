@@ -539,7 +539,7 @@ def test_rejects_bad_input():
         KannalaBrandtModel.from_intrinsics(300.0, [2.0, -1.0], 320.0, 240.0)
     with pytest.raises(ValueError, match="fx must be > 0; got -3"):
         KannalaBrandtModel([-3.0, 300.0, 320.0, 240.0, 0, 0, 0, 0]).validate()
-    with pytest.raises(ValueError, match="params must be finite"):
+    with pytest.raises(ValueError, match="fx must be finite; got nan"):
         KannalaBrandtModel([np.nan, 300.0, 320.0, 240.0, 0, 0, 0, 0])
     with pytest.raises(ValueError, match="distortion must be finite"):
         KannalaBrandtModel.from_intrinsics(300.0, 300.0, 320.0, 240.0, (0.0, np.nan, 0, 0))

@@ -156,7 +156,7 @@ def test_rejects_wrong_coefficient_counts(count):
 
 
 def test_rejects_bad_params():
-    with pytest.raises(ValueError, match="params must be finite"):
+    with pytest.raises(ValueError, match="fy must be finite; got nan"):
         PinholeModel([800.0, np.nan, 320.0, 240.0])
     with pytest.raises(ValueError, match="fx must be finite"):
         PinholeModel.from_intrinsics(np.inf, 800.0, 320.0, 240.0)

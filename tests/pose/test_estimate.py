@@ -283,3 +283,16 @@ def test_find_camera_pose_tless_against_opencv():
     )
     theirs = add(Pose.from_rvec_tvec(rvec.ravel(), tvec.ravel()))
     assert ok and np.median(ours) <= theirs
+
+
+@pytest.mark.parametrize("method", ["auto", "epnp", "dlt", "p3p_ransac"])
+def test_unchecked_nan_pixel_is_a_failure_not_a_linalg_error(method):
+    """Issue 14: check_finite=False with a NaN pixel raised numpy.linalg.LinAlgError."""
+    _, points, pixels, camera = _inputs(3, num_points=40)
+    pixels = pixels.copy()
+    pixels[5, 0] = np.nan
+    result = find_camera_pose(points, pixels, camera, method=method, check_finite=False, rng=0)
+    assert not result.success and result.cam_from_world is None
+    assert "1 of 40 correspondences hold NaN or infinite values" in result.reason
+    with pytest.raises(ValueError, match="pixels must be finite"):
+        find_camera_pose(points, pixels, camera, method=method, rng=0)

@@ -422,11 +422,11 @@ def test_render_mesh_rejects_a_pose_with_nan():
     with pytest.raises(ValueError, match="translation must be finite"):
         Pose(np.eye(3), [np.nan, 0.0, 0.0])
     broken = Pose._trusted(np.eye(3), np.array([np.nan, 0.0, 0.0]), None)
-    with pytest.raises(ValueError, match="world_from_object must be finite; got 1 NaN"):
+    with pytest.raises(ValueError, match="world_from_object.translation must be finite; got 1 NaN"):
         render_mesh(camera, box(1.0), broken)
-    with pytest.raises(ValueError, match=r"objects\[1\] world_from_object must be finite"):
+    with pytest.raises(ValueError, match=r"objects\[1\] world_from_object.translation must be"):
         render_scene(camera, [box(1.0), (box(1.0), broken)])
-    with pytest.raises(ValueError, match="camera.cam_from_world must be finite"):
+    with pytest.raises(ValueError, match="camera.cam_from_world.translation must be finite"):
         render_mesh(Camera(camera.model, broken, camera.image_size), box(1.0))
 
 

@@ -413,7 +413,7 @@ def test_triangulate_points_rejects_bad_input():
     with pytest.raises(ValueError, match="covariance_sigma_px"):
         triangulate_points(cameras, obs, covariance_sigma_px=-1.0)
     # Non-finite values are refused where they are built, naming the argument.
-    with pytest.raises(ValueError, match="params must be finite"):
+    with pytest.raises(ValueError, match="fy must be finite; got nan"):
         PinholeModel([500.0, np.nan, 319.5, 239.5])
     with pytest.raises(ValueError, match="translation must be finite"):
         Pose(np.eye(3), [np.nan, 0.0, 0.0])

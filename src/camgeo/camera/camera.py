@@ -39,7 +39,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_choice, check_positive
+from camgeo._validation import (
+    as_float_arrays,
+    check_choice,
+    check_finite_camera,
+    check_finite_params,
+    check_positive,
+)
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, DISTORTION_NAMES, PinholeModel
@@ -262,11 +268,13 @@ class Camera:
         xp, (points, rotation, translation), _ = as_float_arrays(
             {
                 "points_world": (points_world, "(..., N, 3)"),
-                "rotation": (self._cam_from_world.rotation, None),
-                "translation": (self._cam_from_world.translation, None),
+                "cam_from_world.rotation": (self._cam_from_world.rotation, None),
+                "cam_from_world.translation": (self._cam_from_world.translation, None),
             },
             check_finite=check_finite,
         )
+        if check_finite:
+            check_finite_params("", self._model.params, self._model.param_names)
         _check_batch("points_world", tuple(points.shape[:-2]), self._shape)
         # R @ p + t for row vectors, as (R @ P^T)^T: (3, 3) @ (3, N) is a faster product than
         # (N, 3) @ (3, 3) in NumPy (about 1.5x, and up to 5x while OpenBLAS threads compete).
@@ -309,11 +317,13 @@ class Camera:
         xp, (pixels, rotation, translation), _ = as_float_arrays(
             {
                 "pixels": (pixels, "(..., N, 2)"),
-                "rotation": (self._cam_from_world.rotation, None),
-                "translation": (self._cam_from_world.translation, None),
+                "cam_from_world.rotation": (self._cam_from_world.rotation, None),
+                "cam_from_world.translation": (self._cam_from_world.translation, None),
             },
             check_finite=check_finite,
         )
+        if check_finite:
+            check_finite_params("", self._model.params, self._model.param_names)
         _check_batch("pixels", tuple(pixels.shape[:-2]), self._shape)
         rays_cam, valid = self._model.unproject(pixels, check_finite=False)
         dtype, device = rays_cam.dtype, getattr(rays_cam, "device", None)
@@ -1103,7 +1113,8 @@ def _check_positive_array(name: str, value) -> None:
 def _check_model_values(model: CameraModel, size: tuple[int, int] | None) -> None:
     """Finite parameters, positive focal lengths, the principal point inside the image."""
     params = model.params
-    as_float_arrays({"params": (params, None)})
+    as_float_arrays({"params": (params, None)}, check_finite=False)
+    check_finite_params("", params, model.param_names)
     for name, index in (("fx", 0), ("fy", 1)):
         _check_positive_array(name, params[..., index])
     if size is None:
@@ -1120,12 +1131,16 @@ def _check_model_values(model: CameraModel, size: tuple[int, int] | None) -> Non
             )
 
 
-def as_camera_list(name: str, cameras: Any, num_images: int | None = None) -> list[Camera]:
+def as_camera_list(
+    name: str, cameras: Any, num_images: int | None = None, *, check_finite: bool = True
+) -> list[Camera]:
     """The cameras of a multi-view call as a list of unbatched :class:`Camera`, one per image.
 
     ``cameras`` is a sequence of unbatched cameras or one camera batched over
     images (shape ``(num_images,)``). With ``num_images`` (the observations'
-    image count), the number of cameras must match it.
+    image count), the number of cameras must match it. With ``check_finite``,
+    a NaN or infinity is named by its element: ``cameras[1].fx must be
+    finite; got nan``, ``cameras[2].cam_from_world.translation must be finite``.
 
     Examples
     --------
@@ -1155,4 +1170,7 @@ def as_camera_list(name: str, cameras: Any, num_images: int | None = None) -> li
         raise ValueError(
             f"{name} must have one camera per image (num_images={num_images}); got {len(result)}"
         )
+    if check_finite:
+        for i, camera in enumerate(result):
+            check_finite_camera(f"{name}[{i}]", camera)
     return result

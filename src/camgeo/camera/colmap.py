@@ -38,7 +38,7 @@ from __future__ import annotations
 from typing import Any
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_choice
+from camgeo._validation import as_float_arrays, check_choice, check_finite_params
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import PinholeModel
@@ -117,12 +117,13 @@ def model_from_colmap(name: str, params: Any) -> CameraModel:
     """
     name = _check_name(name)
     names = COLMAP_MODELS[name]
-    xp, (params,), _ = as_float_arrays({"params": (params, "(..., P)")})
+    xp, (params,), _ = as_float_arrays({"params": (params, "(..., P)")}, check_finite=False)
     if params.shape[-1] != len(names):
         raise ValueError(
             f"params must have {len(names)} values ({', '.join(names)}) for COLMAP's "
             f"{name}; got {params.shape[-1]}"
         )
+    check_finite_params("", params, names, xp)
     values = {key: params[..., i] for i, key in enumerate(names)}
     if "f" in values:
         values["fx"] = values["fy"] = values["f"]

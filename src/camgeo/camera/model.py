@@ -30,7 +30,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays
+from camgeo._validation import as_float_arrays, check_finite_params
+from camgeo._validation import check_finite as _refuse_non_finite
 
 __all__ = ["CameraModel"]
 
@@ -56,12 +57,13 @@ class CameraModel:
 
     def __init__(self, params: Any, param_names: tuple[str, ...]):
         """Store ``params`` (..., P) named ``param_names``; subclasses validate values."""
-        xp, (params,), _ = as_float_arrays({"params": (params, "(..., P)")})
+        xp, (params,), _ = as_float_arrays({"params": (params, "(..., P)")}, check_finite=False)
         if params.shape[-1] != len(param_names):
             raise ValueError(
                 f"params must have {len(param_names)} values ({', '.join(param_names)}) "
                 f"for {type(self).__name__}; got {params.shape[-1]}"
             )
+        check_finite_params("", params, param_names, xp)  # "fy must be finite; got nan"
         self._params = params
         self._param_names = tuple(param_names)
 
@@ -160,8 +162,11 @@ class CameraModel:
     def _prepare(self, name: str, value: Any, spec: str, check_finite: bool):
         """Validate ``value`` beside the params: (xp, array, params shaped (..., 1, P))."""
         xp, (params, array), _ = as_float_arrays(
-            {"params": (self._params, None), name: (value, spec)}, check_finite=check_finite
+            {"params": (self._params, None), name: (value, spec)}, check_finite=False
         )
+        if check_finite:  # a NaN parameter is named: "fx must be finite; got nan"
+            check_finite_params("", params, self._param_names, xp)
+            _refuse_non_finite(name, array, xp)
         return xp, array, params[..., None, :]
 
     def project(self, points_cam: Any, *, check_finite: bool = True):

@@ -24,7 +24,13 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_choice, check_open_interval, check_positive
+from camgeo._validation import (
+    as_float_arrays,
+    check_choice,
+    check_finite_params,
+    check_open_interval,
+    check_positive,
+)
 from camgeo.camera.camera import Camera
 from camgeo.camera.model import CameraModel
 from camgeo.lie.se3 import Pose
@@ -159,7 +165,9 @@ def find_camera_pose(
     rng : numpy.random.Generator, int or None
         The randomness of RANSAC; a seed reproduces the result.
     check_finite : bool
-        Refuse NaN and infinities.
+        Refuse NaN and infinities (in the data and the camera's parameters,
+        naming them); with False the check that names them is skipped, and a
+        NaN or infinity gives ``success=False`` with the reason.
 
     Returns
     -------
@@ -209,6 +217,8 @@ def find_camera_pose(
         check_finite=check_finite,
         xp=_backend.numpy_xp,
     )
+    if check_finite:  # the intrinsics only: the camera's own pose is not used
+        check_finite_params("camera", model.params, model.param_names)
     points, pixels = np.asarray(points, dtype=np.float64), np.asarray(pixels, dtype=np.float64)
     n = sizes["N"]
     minimum = METHODS[method]
@@ -234,6 +244,18 @@ def find_camera_pose(
             ransac=ransac_result,
         )
 
+    if not check_finite:
+        # The check was skipped for speed, but a NaN must not reach the solvers' SVDs
+        # (LinAlgError): it is reported as a failure, which costs one pass over the data.
+        finite = np.isfinite(points).all(axis=1) & np.isfinite(pixels).all(axis=1)
+        if not finite.all():
+            return failure(
+                f"{int((~finite).sum())} of {n} correspondences hold NaN or infinite values "
+                "(check_finite=False skipped the check that refuses them)",
+                method,
+            )
+        if not np.isfinite(_backend.to_numpy(model.params)).all():
+            return failure("the camera's parameters hold NaN or infinite values", method)
     rays, valid = model.unproject(pixels, check_finite=False)
     rays, valid = _backend.to_numpy(rays).astype(np.float64), _backend.to_numpy(valid)
     if not np.all(valid) and method not in ("auto", "p3p_ransac"):

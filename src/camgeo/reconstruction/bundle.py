@@ -590,10 +590,6 @@ def bundle_adjust(
         pose = camera.cam_from_world
         rotations[i] = np.asarray(pose.rotation, dtype=np.float64)
         translations[i] = np.asarray(pose.translation, dtype=np.float64)
-        if not (np.all(np.isfinite(params)) and np.all(np.isfinite(rotations[i]))):
-            raise ValueError(f"cameras[{i}] must be finite; got a NaN or infinite value")
-        if not np.all(np.isfinite(translations[i])):
-            raise ValueError(f"cameras[{i}] must be finite; got a NaN or infinite value")
         if "f" in refine and params[0] != params[1]:
             raise ValueError(
                 f"refine_intrinsics 'f' ties fx = fy, so cameras must start with fx == fy; "

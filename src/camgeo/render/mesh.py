@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_positive, shape_text
+from camgeo._validation import as_float_arrays, check_finite_pose, check_positive, shape_text
 from camgeo.lie.se3 import Pose
 
 __all__ = [
@@ -404,11 +404,9 @@ def pose_arrays(name: str, pose: Any) -> tuple[np.ndarray, np.ndarray]:
         raise TypeError(f"{name} must be a Pose; got {type(pose).__name__}")
     if pose.shape != ():
         raise ValueError(f"{name} must be one pose (batch shape ()); got batch shape {pose.shape}")
+    check_finite_pose(name, pose)
     rotation = np.asarray(_backend.to_numpy(pose.rotation), dtype=np.float64)
     translation = np.asarray(_backend.to_numpy(pose.translation), dtype=np.float64)
-    if not (np.isfinite(rotation).all() and np.isfinite(translation).all()):
-        count = int((~np.isfinite(rotation)).sum() + (~np.isfinite(translation)).sum())
-        raise ValueError(f"{name} must be finite; got {count} NaN or infinite values")
     return rotation, translation
 
 

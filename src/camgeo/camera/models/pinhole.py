@@ -608,7 +608,8 @@ class PinholeModel(CameraModel):
     def __init__(self, params: Any, *, num_distortion: int | None = None, skew: bool = False):
         if not isinstance(skew, bool):
             raise TypeError(f"skew must be a bool; got {type(skew).__name__}")
-        xp, (params,), _ = as_float_arrays({"params": (params, "(..., P)")})
+        # Finiteness is checked by CameraModel, which names the parameter.
+        xp, (params,), _ = as_float_arrays({"params": (params, "(..., P)")}, check_finite=False)
         size = params.shape[-1]
         base = 5 if skew else 4
         if num_distortion is None:

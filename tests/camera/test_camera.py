@@ -924,3 +924,29 @@ def test_identity_key_tells_equal_intrinsics():
     assert hash(a.identity_key()) == hash(same.identity_key())
     assert a.identity_key() != other.identity_key()
     assert a.identity_key() != distorted.identity_key()  # same values, other structure
+
+
+def test_validate_runs_create_camera_checks_on_a_direct_camera():
+    """Issue 14: Camera(PinholeModel([-500, ...])) projected a mirrored image without complaint."""
+    from camgeo.lie.se3 import Pose
+
+    mirrored = Camera(PinholeModel([-500.0, 500.0, 319.5, 239.5]), image_size=(640, 480))
+    assert mirrored.project(np.array([[0.1, 0.0, 1.0]]))[0][0, 0] < 319.5  # unchecked: mirrored
+    with pytest.raises(ValueError, match="fx must be > 0; got -500"):
+        mirrored.validate()
+    with pytest.raises(ValueError, match="fx must be > 0"):
+        create_camera(mirrored.model, image_size=(640, 480))
+    crop = Camera(PinholeModel([500.0, 500.0, 900.0, 239.5]), image_size=(640, 480))
+    with pytest.raises(ValueError, match="cx must lie in the image"):
+        crop.validate()
+    assert Camera(crop.model).validate().image_size is None  # no size: no principal-point check
+    params = np.array([500.0, 500.0, 319.5, 239.5])
+    mutated = Camera(PinholeModel(params))
+    params[2] = np.inf
+    with pytest.raises(ValueError, match="cx must be finite"):
+        mutated.validate()
+    broken = Pose._trusted(np.eye(3), np.array([0.0, np.nan, 0.0]), None)
+    with pytest.raises(ValueError, match="cam_from_world.translation must be finite"):
+        Camera(PinholeModel([500.0, 500.0, 319.5, 239.5]), broken).validate()
+    good = create_camera(fx=500.0, image_size=(640, 480))
+    assert good.validate() is good

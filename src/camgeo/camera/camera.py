@@ -108,9 +108,11 @@ class Camera:
         unknown (as in BAL files).
 
     Direct construction is the fast path: it checks types and batch shapes
-    only. :func:`create_camera` validates values (positive focal lengths,
-    finite values, coefficient counts, the principal point) and names what
-    is wrong.
+    only. It skips what :func:`create_camera` validates: positive focal
+    lengths (a negative ``fx`` projects a mirrored image), finite parameters
+    and pose (a model checks its parameters when it is built, not again),
+    the principal point inside the image. :meth:`validate` runs those checks
+    on a camera made directly: ``Camera(model, pose, size).validate()``.
 
     Notes
     -----
@@ -152,6 +154,25 @@ class Camera:
         self._cam_from_world = cam_from_world
         self._image_size = _check_image_size(image_size)
         self._shape = _batch_shape(model.shape, cam_from_world.shape)
+
+    def validate(self) -> Camera:
+        """Run :func:`create_camera`'s checks on this camera; return it unchanged.
+
+        Refuses, with a ValueError naming what is wrong, a focal length <= 0,
+        a NaN or infinite parameter or pose, and a principal point outside the
+        image (when the image size is known): the checks that direct
+        construction skips.
+
+        Examples
+        --------
+        >>> from camgeo.camera import PinholeModel
+        >>> Camera(PinholeModel([-500.0, 500.0, 319.5, 239.5])).validate()
+        Traceback (most recent call last):
+        ...
+        ValueError: fx must be > 0; got -500
+        """
+        create_camera(self._model, image_size=self._image_size, cam_from_world=self._cam_from_world)
+        return self
 
     # Properties -------------------------------------------------------------------
 

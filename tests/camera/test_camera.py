@@ -928,8 +928,6 @@ def test_identity_key_tells_equal_intrinsics():
 
 def test_validate_runs_create_camera_checks_on_a_direct_camera():
     """Issue 14: Camera(PinholeModel([-500, ...])) projected a mirrored image without complaint."""
-    from camgeo.lie.se3 import Pose
-
     mirrored = Camera(PinholeModel([-500.0, 500.0, 319.5, 239.5]), image_size=(640, 480))
     assert mirrored.project(np.array([[0.1, 0.0, 1.0]]))[0][0, 0] < 319.5  # unchecked: mirrored
     with pytest.raises(ValueError, match="fx must be > 0; got -500"):

@@ -1,9 +1,12 @@
 """FrameGraph: shortest paths, inverted edges, errors, and an outside-in tracking scene."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from camgeo import FrameGraph, Pose
+from camgeo.frames import FrameLoop, InconsistentFramesWarning
 from camgeo.testing import (
     assert_pose_close,
     look_at,
@@ -37,7 +40,8 @@ def test_shortest_path_is_used(rng):
     direct = random_pose(rng)
     graph.add("a", "b", direct)
     assert graph.path("a", "b") == ["b", "a"]
-    assert_pose_close(graph.pose("a", "b"), direct.with_frames(("a", "b")))
+    with pytest.warns(InconsistentFramesWarning, match="two paths between these frames disagree"):
+        assert_pose_close(graph.pose("a", "b"), direct.with_frames(("a", "b")))
 
 
 def test_replacing_an_edge_updates_both_directions(rng):
@@ -121,3 +125,77 @@ def test_outside_in_tracking_lands_on_the_direct_pixels(rng):
     assert graph.pose("cam", "tool_tip").frames == ("cam", "tool_tip")
     # Both land inside the image: the scene is what it claims to be.
     assert np.all((tip_pixels >= 0) & (tip_pixels < [640, 480]))
+
+
+def _chain(rng, names):
+    graph = FrameGraph()
+    poses = {}
+    for to_frame, from_frame in zip(names, names[1:]):
+        poses[(to_frame, from_frame)] = random_pose(rng)
+        graph.add(to_frame, from_frame, poses[(to_frame, from_frame)])
+    return graph, poses
+
+
+def test_edges_of_batch_shapes_that_do_not_broadcast_are_named(rng):
+    """Issue 14: a chain of edges batched (2,) and (3,) gave a raw broadcasting error."""
+    graph = FrameGraph()
+    graph.add("world", "robot", Pose.exp(rng.normal(size=(2, 6))))
+    graph.add("robot", "cam", Pose.exp(rng.normal(size=(3, 6))))
+    graph.add("cam", "tip", Pose.exp(rng.normal(size=(3, 6))))
+    with pytest.raises(
+        ValueError,
+        match=r"world_from_robot has batch shape \(2,\), which does not broadcast with "
+        r"robot_from_cam's batch shape \(3,\)",
+    ):
+        graph.pose("world", "cam")
+    assert graph.pose("robot", "tip").shape == (3,)  # edges that do broadcast still compose
+
+
+def test_check_consistency_reports_the_loops_that_disagree(rng):
+    """Issue 14: a loop inconsistent by 7.55 m silently used the direct edge."""
+    graph, poses = _chain(rng, ["world", "base", "arm", "cam"])
+    world_from_cam = poses[("world", "base")] @ poses[("base", "arm")] @ poses[("arm", "cam")]
+    graph.add("world", "cam", world_from_cam)
+    assert graph.check_consistency() == ()
+    graph.add("tool", "tip", random_pose(rng))  # a separate tree: no loop
+    off = Pose.exp([7.55, 0.0, 0.0, 0.0, 0.0, 0.02])  # (translation, rotation)
+    graph.add("world", "cam", world_from_cam @ off)
+    (loop,) = graph.check_consistency()
+    assert isinstance(loop, FrameLoop)
+    assert set(loop.frames) == {"world", "base", "arm", "cam"} and len(loop.frames) == 4
+    assert loop.rotation_error_rad == pytest.approx(0.02, rel=1e-9)
+    assert loop.translation_error > 7.0
+    assert "->" in repr(loop) and "rotation error 0.02 rad" in repr(loop)
+    assert graph.check_consistency(rot_atol_rad=0.1, trans_atol=10.0) == ()
+    with pytest.warns(InconsistentFramesWarning, match=r"by 0.02 rad and .* around the loop"):
+        graph.pose("world", "cam")
+    with pytest.warns(InconsistentFramesWarning):
+        graph.pose("base", "cam")  # tree path base -> world -> cam or base -> arm -> cam
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        graph.pose("tool", "tip")  # not on the loop: no warning
+    graph.add("world", "cam", world_from_cam)  # the measurement fixed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        graph.pose("world", "cam")
+    assert graph.check_consistency() == ()
+
+
+def test_check_consistency_finds_every_independent_loop(rng):
+    graph, poses = _chain(rng, ["a", "b", "c", "d", "e"])
+    a_from = {"a": Pose.identity()}
+    for to_frame, from_frame in [("a", "b"), ("b", "c"), ("c", "d"), ("d", "e")]:
+        a_from[from_frame] = a_from[to_frame] @ poses[(to_frame, from_frame)].with_frames(None)
+    graph.add("a", "c", a_from["c"])
+    graph.add("b", "e", a_from["b"].inverse() @ a_from["e"])
+    graph.add("a", "e", a_from["e"])
+    assert graph.check_consistency() == ()  # three independent loops, all consistent
+    graph.add("c", "d", poses[("c", "d")] @ Pose.exp([0.0, 0.0, 0.0, 0.1, 0.0, 0.0]))
+    loops = graph.check_consistency()
+    assert loops and all({"c", "d"} <= set(loop.frames) for loop in loops)
+    errors = [loop.rotation_error_rad for loop in loops]
+    assert errors == sorted(errors, reverse=True) and errors[0] == pytest.approx(0.1, rel=1e-9)
+    graph.add("c", "d", poses[("c", "d")])
+    assert graph.check_consistency() == ()
+    with pytest.raises(ValueError, match="rot_atol_rad must be >= 0"):
+        graph.check_consistency(rot_atol_rad=-1.0)

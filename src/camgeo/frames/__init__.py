@@ -5,6 +5,6 @@ Lives here: the graph of frames. Not here: the poses themselves
 (``camgeo.conventions``).
 """
 
-from camgeo.frames.graph import FrameGraph
+from camgeo.frames.graph import FrameGraph, FrameLoop, InconsistentFramesWarning
 
-__all__ = ["FrameGraph"]
+__all__ = ["FrameGraph", "FrameLoop", "InconsistentFramesWarning"]

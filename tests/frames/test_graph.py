@@ -130,7 +130,7 @@ def test_outside_in_tracking_lands_on_the_direct_pixels(rng):
 def _chain(rng, names):
     graph = FrameGraph()
     poses = {}
-    for to_frame, from_frame in zip(names, names[1:]):
+    for to_frame, from_frame in zip(names, names[1:], strict=False):
         poses[(to_frame, from_frame)] = random_pose(rng)
         graph.add(to_frame, from_frame, poses[(to_frame, from_frame)])
     return graph, poses

@@ -227,7 +227,9 @@ class FrameGraph:
 
     def _compose(self, path: list[str]) -> Pose:
         """``path[-1]_from_path[0]`` along the path's edges; a ValueError naming mismatched ones."""
-        edges = [self._edges[frame][previous] for previous, frame in zip(path, path[1:])]
+        edges = [
+            self._edges[frame][previous] for previous, frame in zip(path, path[1:], strict=False)
+        ]
         shapes = {pose.shape for pose in edges}
         if len(shapes) > 1:
             broadcast_batch(

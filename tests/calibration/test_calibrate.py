@@ -222,6 +222,23 @@ def test_calibrate_camera_degenerate_views_give_a_reason():
     assert not few.success and "equations for" in few.reason
 
 
+def _miscounted_board_views():
+    """A 9x6 board's corners given as an 8x6 board's: the first 48 corners, labelled 8 a row."""
+    views = make_calibration_views(0, num_views=10, target=Chessboard((9, 6), 0.025), noise_px=0.2)
+    wrong = Chessboard((8, 6), 0.025).points_target
+    return [wrong] * 10, [pixels[:48] for pixels in views.pixels], views.image_size
+
+
+def test_corners_that_fit_no_camera_are_a_failure_with_the_reason():
+    """Issue 14: a wrong board size ended in 'stopped: maximum iterations' (or, here, a
+    'success' with an RMS error of 257 px)."""
+    points, pixels, size = _miscounted_board_views()
+    result = calibrate_camera(points, pixels, size)
+    assert not result.success and result.rms_px > 10
+    assert "the corners found do not fit one camera" in result.reason
+    assert "9x6 board given as 8x6" in result.reason
+
+
 # Broken contracts raise -----------------------------------------------------------------
 
 

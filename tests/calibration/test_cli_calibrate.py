@@ -214,3 +214,39 @@ def test_a_full_disk_names_the_file_being_written(tmp_path, monkeypatch, capsys)
     assert "No space left on device" in line and str(tmp_path / "calibration.yml") in line
     assert ".tmp" not in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_wrong_board_size_suggests_the_board_spec(tmp_path, monkeypatch, capsys):
+    """Issue 14: a 9x6 board given as 8x6 ended in 'calibration failed: stopped: maximum
+    iterations (100 reached)'. The detector is replaced by corners labelled as a detector
+    that found an 8x6 grid in a 9x6 board would label them."""
+    import camgeo.calibration as calibration
+    from camgeo.calibration import Chessboard
+    from camgeo.calibration.synthetic import make_calibration_views
+
+    views = make_calibration_views(0, num_views=10, target=Chessboard((9, 6), 0.025), noise_px=0.2)
+    wrong = Chessboard((8, 6), 0.025).points_target
+
+    class Detections:
+        unreadable, not_found, success, reason = (), (), True, ""
+        found = list(range(10))
+        points_target = [wrong] * 10
+        pixels = [pixels[:48] for pixels in views.pixels]
+        image_size = views.image_size
+
+        def __len__(self):
+            return 10
+
+    monkeypatch.setattr(calibration, "detect_corners", lambda *args, **kwargs: Detections())
+    paths = []
+    for index in range(2):
+        path = tmp_path / f"view{index}.png"
+        path.write_bytes(b"")
+        paths.append(str(path))
+    code = main(["calibrate", *paths, "--board", "chessboard:8x6:25mm", "--output", str(tmp_path)])
+    line = _one_error_line(capsys.readouterr())
+    assert code == 1
+    assert "the corners found do not fit one camera" in line
+    assert "check --board" in line and "inner_corners=(8, 6)" in line
+    assert "chessboard:9x6" in line and "maximum iterations" not in line
+    assert not (tmp_path / "calibration.yml").exists()

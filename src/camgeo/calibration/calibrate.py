@@ -44,7 +44,8 @@ with ``rho`` the identity (least squares, the default) or a robust loss.
 
 Degenerate data come back with ``success=False`` and a ``reason`` (views
 that do not determine the intrinsics, collinear points, fewer corners than
-unknowns); broken contracts raise.
+unknowns, corners that fit no camera: an RMS error above 10 px, as a wrong
+board size gives); broken contracts raise.
 """
 
 from __future__ import annotations
@@ -104,6 +105,11 @@ _FOCAL_RSTD, _PRINCIPAL_STD = 0.02, 0.05
 # A near pole of the rational model: its denominator (1 at the centre) falls
 # below this inside the corners.
 _POLE_DEPTH = 1e-2
+# The corners do not fit one camera when the RMS error left is above this: detected
+# corners carry sub-pixel noise, and a lens model too poor for its lens leaves a few
+# pixels; tens to hundreds of pixels mean the corners are not the board given (a board
+# size miscounted, 9x6 given as 8x6, labels the corners wrongly) or were misdetected.
+_NO_FIT_RMS_PX = 10.0
 
 
 @dataclass(frozen=True, repr=False)
@@ -726,6 +732,14 @@ def calibrate_camera(
         matrix[:, 0] = ratio * matrix[:, 1]
     std = np.sqrt(np.maximum(np.diag(matrix), 0.0))
     success, reason = solved.success, "" if solved.success else solved.reason
+    if rms > _NO_FIT_RMS_PX:
+        success = False
+        reason = (
+            f"the corners found do not fit one camera: RMS {rms:.3g} px is left "
+            f"({solved.reason or 'the refinement converged'}); the target given does not "
+            "match the board in the images (its size miscounted, e.g. a 9x6 board given as "
+            "8x6), or the corners were misdetected"
+        )
     valid = np.asarray(valid)
     fold = []
     if not np.all(valid):

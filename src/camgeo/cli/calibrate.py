@@ -156,7 +156,14 @@ def _run_images(args) -> int:
         num_distortion=args.coefficients if args.model == "pinhole" else None,
     )
     if not result.success or result.camera is None:
-        raise ValueError(f"calibration failed: {result.reason}")
+        hint = ""
+        if "do not fit one camera" in result.reason:
+            hint = (
+                f"; check --board (read as {args.board!r}) against the board in the images: "
+                "chessboard:COLSxROWS counts its inner corners (a board of 10 x 7 squares is "
+                "chessboard:9x6), charuco:COLSxROWS its squares"
+            )
+        raise ValueError(f"calibration failed: {result.reason}{hint}")
     print("\n".join(_summary(result, detections)))
     print("\n".join(_write(args, result, detections, paths)))
     return 0

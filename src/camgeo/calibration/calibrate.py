@@ -738,7 +738,8 @@ def calibrate_camera(
             f"the corners found do not fit one camera: RMS {rms:.3g} px is left "
             f"({solved.reason or 'the refinement converged'}); the target given does not "
             "match the board in the images (its size miscounted, e.g. a 9x6 board given as "
-            "8x6), or the corners were misdetected"
+            "8x6), the corners were misdetected, or the lens model cannot describe the lens "
+            "(a fisheye needs model='kannala_brandt')"
         )
     valid = np.asarray(valid)
     fold = []

@@ -48,7 +48,11 @@ in OpenCV's layout are rotation vectors (``extrinsic_parameters``) and come
 back to within rounding of ``Rodrigues``; in JSON they are exact.
 
 Every file is written through :func:`camgeo.io.atomic_write`. A malformed
-file raises a ValueError that names the file and the field that is wrong.
+file raises a ValueError that names the file and the field that is wrong
+(a missing parameter as ``params.fy is missing``, an unknown one as
+``params.zz is not a parameter of the 'pinhole' model``), and the camera read
+goes through :func:`camgeo.create_camera`'s checks, so a file holds no camera
+that ``create_camera`` refuses (e.g. a principal point outside the image).
 """
 
 from __future__ import annotations
@@ -407,8 +411,10 @@ def load_camera(path: str | os.PathLike) -> CalibrationFile:
     ValueError
         If the file cannot be parsed, or a field is missing or malformed (a
         matrix of the wrong shape, a non-numeric value, a focal length <= 0,
-        a coefficient count that no model has, an unknown model name): the
-        message starts with the file's name and names the field.
+        a coefficient count that no model has, an unknown model name or
+        parameter), or the camera fails :func:`camgeo.create_camera`'s checks
+        (a principal point outside the image): the message starts with the
+        file's name and names the field.
     FileNotFoundError
         If the file does not exist.
 

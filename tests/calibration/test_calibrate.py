@@ -207,7 +207,8 @@ def test_calibrate_camera_degenerate_views_give_a_reason():
     flat_rotations = [so3.exp(np.array([0.0, 0.0, a])) for a in (0.0, 0.5, 1.5, -1.0)]
     board = Chessboard((9, 6), 0.04).points_target
     model = PinholeModel.from_intrinsics(800.0, 810.0, 640.0, 360.0)
-    flat = [np.asarray(model.project(board @ r.T + [-0.16, -0.1, 0.7])[0]) for r in flat_rotations]
+    centred = board - [0.16, 0.1, 0.0]  # turned about its centre, the board stays in the image
+    flat = [np.asarray(model.project(centred @ r.T + [0.0, 0.0, 0.7])[0]) for r in flat_rotations]
     fronto = calibrate_camera([board] * 4, flat, (1280, 720))
     assert not fronto.success and "do not determine the parameters" in fronto.reason
     assert not fronto.initial.success and "CalibrationResult(success=False" in repr(fronto)
@@ -221,7 +222,43 @@ def test_calibrate_camera_degenerate_views_give_a_reason():
     assert not few.success and "equations for" in few.reason
 
 
+def _miscounted_board_views():
+    """A 9x6 board's corners given as an 8x6 board's: the first 48 corners, labelled 8 a row."""
+    views = make_calibration_views(0, num_views=10, target=Chessboard((9, 6), 0.025), noise_px=0.2)
+    wrong = Chessboard((8, 6), 0.025).points_target
+    return [wrong] * 10, [pixels[:48] for pixels in views.pixels], views.image_size
+
+
+def test_corners_that_fit_no_camera_are_a_failure_with_the_reason():
+    """Issue 14: a wrong board size ended in 'stopped: maximum iterations' (or, here, a
+    'success' with an RMS error of 257 px)."""
+    points, pixels, size = _miscounted_board_views()
+    result = calibrate_camera(points, pixels, size)
+    assert not result.success and result.rms_px > 10
+    assert "the corners found do not fit one camera" in result.reason
+    assert "9x6 board given as 8x6" in result.reason
+
+
 # Broken contracts raise -----------------------------------------------------------------
+
+
+def test_calibrate_camera_refuses_corners_outside_the_image():
+    """Issue 14: image_size (100, 100) with corners out to x = 500 calibrated with cx = 321."""
+    from camgeo.calibration import initialize_pinhole
+
+    views = _views(9, num_views=3)
+    points, pixels = views.points_target, views.pixels
+    assert max(float(p[:, 0].max()) for p in pixels) > 100
+    pattern = r"pixels\[0\] must lie in the image of image_size \(100, 100\).*image_size"
+    with pytest.raises(ValueError, match=pattern):
+        calibrate_camera(points, pixels, (100, 100))
+    with pytest.raises(ValueError, match=pattern):
+        initialize_pinhole(points, pixels, (100, 100))
+    # Corners on the image's border (to half a pixel) are in it.
+    width, height = views.image_size
+    edge = [p.copy() for p in pixels]
+    edge[0][0] = (-0.5, height - 0.5)
+    assert calibrate_camera(points, edge, views.image_size).camera is not None
 
 
 def test_calibrate_camera_rejects_bad_input():

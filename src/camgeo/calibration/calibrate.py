@@ -44,7 +44,8 @@ with ``rho`` the identity (least squares, the default) or a robust loss.
 
 Degenerate data come back with ``success=False`` and a ``reason`` (views
 that do not determine the intrinsics, collinear points, fewer corners than
-unknowns); broken contracts raise.
+unknowns, corners that fit no camera: an RMS error above 10 px, as a wrong
+board size gives); broken contracts raise.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from camgeo._validation import check_choice
-from camgeo.calibration._views import check_image_size, check_views
+from camgeo.calibration._views import check_image_size, check_pixels_in_image, check_views
 from camgeo.calibration.init import (
     InitialCalibration,
     _initialize_fisheye,
@@ -104,6 +105,11 @@ _FOCAL_RSTD, _PRINCIPAL_STD = 0.02, 0.05
 # A near pole of the rational model: its denominator (1 at the centre) falls
 # below this inside the corners.
 _POLE_DEPTH = 1e-2
+# The corners do not fit one camera when the RMS error left is above this: detected
+# corners carry sub-pixel noise, and a lens model too poor for its lens leaves a few
+# pixels; tens to hundreds of pixels mean the corners are not the board given (a board
+# size miscounted, 9x6 given as 8x6, labels the corners wrongly) or were misdetected.
+_NO_FIT_RMS_PX = 10.0
 
 
 @dataclass(frozen=True, repr=False)
@@ -634,8 +640,10 @@ def calibrate_camera(
     ------
     ValueError
         Mismatched numbers of views or of points in a view, fewer than 4
-        points in a view, NaN, points off the plane z = 0, an unknown model,
-        coefficient count or parameter name, a fixed focal length without a guess.
+        points in a view, NaN, points off the plane z = 0, pixels outside the
+        image of ``image_size`` (corners are found inside their image, so
+        this is a wrong ``image_size``), an unknown model, coefficient count
+        or parameter name, a fixed focal length without a guess.
     TypeError
         Arguments of the wrong type.
 
@@ -653,6 +661,7 @@ def calibrate_camera(
     """
     points, observed = check_views(points_target, pixels, check_finite=check_finite)
     size = check_image_size(image_size)
+    check_pixels_in_image("pixels", observed, size)
     cls, nd, has_skew, guess_model = _structure(model, num_distortion, skew, guess)
     names = _param_names(cls, nd, has_skew)
     fixed, aspect = _fixed_names(fix, names)
@@ -723,6 +732,15 @@ def calibrate_camera(
         matrix[:, 0] = ratio * matrix[:, 1]
     std = np.sqrt(np.maximum(np.diag(matrix), 0.0))
     success, reason = solved.success, "" if solved.success else solved.reason
+    if rms > _NO_FIT_RMS_PX:
+        success = False
+        reason = (
+            f"the corners found do not fit one camera: RMS {rms:.3g} px is left "
+            f"({solved.reason or 'the refinement converged'}); the target given does not "
+            "match the board in the images (its size miscounted, e.g. a 9x6 board given as "
+            "8x6), the corners were misdetected, or the lens model cannot describe the lens "
+            "(a fisheye needs model='kannala_brandt')"
+        )
     valid = np.asarray(valid)
     fold = []
     if not np.all(valid):

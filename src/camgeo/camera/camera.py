@@ -39,7 +39,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_choice, check_positive
+from camgeo._validation import (
+    as_float_arrays,
+    check_choice,
+    check_finite_camera,
+    check_finite_params,
+    check_positive,
+)
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, DISTORTION_NAMES, PinholeModel
@@ -102,9 +108,11 @@ class Camera:
         unknown (as in BAL files).
 
     Direct construction is the fast path: it checks types and batch shapes
-    only. :func:`create_camera` validates values (positive focal lengths,
-    finite values, coefficient counts, the principal point) and names what
-    is wrong.
+    only. It skips what :func:`create_camera` validates: positive focal
+    lengths (a negative ``fx`` projects a mirrored image), finite parameters
+    and pose (a model checks its parameters when it is built, not again),
+    the principal point inside the image. :meth:`validate` runs those checks
+    on a camera made directly: ``Camera(model, pose, size).validate()``.
 
     Notes
     -----
@@ -146,6 +154,25 @@ class Camera:
         self._cam_from_world = cam_from_world
         self._image_size = _check_image_size(image_size)
         self._shape = _batch_shape(model.shape, cam_from_world.shape)
+
+    def validate(self) -> Camera:
+        """Run :func:`create_camera`'s checks on this camera; return it unchanged.
+
+        Refuses, with a ValueError naming what is wrong, a focal length <= 0,
+        a NaN or infinite parameter or pose, and a principal point outside the
+        image (when the image size is known): the checks that direct
+        construction skips.
+
+        Examples
+        --------
+        >>> from camgeo.camera import PinholeModel
+        >>> Camera(PinholeModel([-500.0, 500.0, 319.5, 239.5])).validate()
+        Traceback (most recent call last):
+        ...
+        ValueError: fx must be > 0; got -500
+        """
+        create_camera(self._model, image_size=self._image_size, cam_from_world=self._cam_from_world)
+        return self
 
     # Properties -------------------------------------------------------------------
 
@@ -262,11 +289,13 @@ class Camera:
         xp, (points, rotation, translation), _ = as_float_arrays(
             {
                 "points_world": (points_world, "(..., N, 3)"),
-                "rotation": (self._cam_from_world.rotation, None),
-                "translation": (self._cam_from_world.translation, None),
+                "cam_from_world.rotation": (self._cam_from_world.rotation, None),
+                "cam_from_world.translation": (self._cam_from_world.translation, None),
             },
             check_finite=check_finite,
         )
+        if check_finite:
+            check_finite_params("", self._model.params, self._model.param_names)
         _check_batch("points_world", tuple(points.shape[:-2]), self._shape)
         # R @ p + t for row vectors, as (R @ P^T)^T: (3, 3) @ (3, N) is a faster product than
         # (N, 3) @ (3, 3) in NumPy (about 1.5x, and up to 5x while OpenBLAS threads compete).
@@ -309,11 +338,13 @@ class Camera:
         xp, (pixels, rotation, translation), _ = as_float_arrays(
             {
                 "pixels": (pixels, "(..., N, 2)"),
-                "rotation": (self._cam_from_world.rotation, None),
-                "translation": (self._cam_from_world.translation, None),
+                "cam_from_world.rotation": (self._cam_from_world.rotation, None),
+                "cam_from_world.translation": (self._cam_from_world.translation, None),
             },
             check_finite=check_finite,
         )
+        if check_finite:
+            check_finite_params("", self._model.params, self._model.param_names)
         _check_batch("pixels", tuple(pixels.shape[:-2]), self._shape)
         rays_cam, valid = self._model.unproject(pixels, check_finite=False)
         dtype, device = rays_cam.dtype, getattr(rays_cam, "device", None)
@@ -1103,7 +1134,8 @@ def _check_positive_array(name: str, value) -> None:
 def _check_model_values(model: CameraModel, size: tuple[int, int] | None) -> None:
     """Finite parameters, positive focal lengths, the principal point inside the image."""
     params = model.params
-    as_float_arrays({"params": (params, None)})
+    as_float_arrays({"params": (params, None)}, check_finite=False)
+    check_finite_params("", params, model.param_names)
     for name, index in (("fx", 0), ("fy", 1)):
         _check_positive_array(name, params[..., index])
     if size is None:
@@ -1120,12 +1152,16 @@ def _check_model_values(model: CameraModel, size: tuple[int, int] | None) -> Non
             )
 
 
-def as_camera_list(name: str, cameras: Any, num_images: int | None = None) -> list[Camera]:
+def as_camera_list(
+    name: str, cameras: Any, num_images: int | None = None, *, check_finite: bool = True
+) -> list[Camera]:
     """The cameras of a multi-view call as a list of unbatched :class:`Camera`, one per image.
 
     ``cameras`` is a sequence of unbatched cameras or one camera batched over
     images (shape ``(num_images,)``). With ``num_images`` (the observations'
-    image count), the number of cameras must match it.
+    image count), the number of cameras must match it. With ``check_finite``,
+    a NaN or infinity is named by its element: ``cameras[1].fx must be
+    finite; got nan``, ``cameras[2].cam_from_world.translation must be finite``.
 
     Examples
     --------
@@ -1155,4 +1191,7 @@ def as_camera_list(name: str, cameras: Any, num_images: int | None = None) -> li
         raise ValueError(
             f"{name} must have one camera per image (num_images={num_images}); got {len(result)}"
         )
+    if check_finite:
+        for i, camera in enumerate(result):
+            check_finite_camera(f"{name}[{i}]", camera)
     return result

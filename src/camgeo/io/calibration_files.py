@@ -48,7 +48,11 @@ in OpenCV's layout are rotation vectors (``extrinsic_parameters``) and come
 back to within rounding of ``Rodrigues``; in JSON they are exact.
 
 Every file is written through :func:`camgeo.io.atomic_write`. A malformed
-file raises a ValueError that names the file and the field that is wrong.
+file raises a ValueError that names the file and the field that is wrong
+(a missing parameter as ``params.fy is missing``, an unknown one as
+``params.zz is not a parameter of the 'pinhole' model``), and the camera read
+goes through :func:`camgeo.create_camera`'s checks, so a file holds no camera
+that ``create_camera`` refuses (e.g. a principal point outside the image).
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo.camera.camera import Camera
+from camgeo.camera.camera import Camera, create_camera
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, PinholeModel
@@ -407,8 +411,10 @@ def load_camera(path: str | os.PathLike) -> CalibrationFile:
     ValueError
         If the file cannot be parsed, or a field is missing or malformed (a
         matrix of the wrong shape, a non-numeric value, a focal length <= 0,
-        a coefficient count that no model has, an unknown model name): the
-        message starts with the file's name and names the field.
+        a coefficient count that no model has, an unknown model name or
+        parameter), or the camera fails :func:`camgeo.create_camera`'s checks
+        (a principal point outside the image): the message starts with the
+        file's name and names the field.
     FileNotFoundError
         If the file does not exist.
 
@@ -474,6 +480,26 @@ def _build_camera(fields: _Fields, name: str, values: dict, image_size, pose) ->
     cls = model_class(name)
     names = tuple(values)
     skew = "skew" in names
+    if cls is PinholeModel:
+        known = PinholeModel.param_names_for(max(DISTORTION_COUNTS), skew=True)
+        required = PinholeModel.param_names_for(0, skew=skew)
+    elif cls is KannalaBrandtModel:
+        known = KannalaBrandtModel.param_names_for(skew=True)
+        required = KannalaBrandtModel.param_names_for(skew=skew)
+    else:
+        known = required = cls.param_names_for()
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise fields.fail(
+            f"params.{unknown[0]}",
+            f"is not a parameter of the {name!r} model (its parameters: {', '.join(known)})",
+        )
+    missing = [n for n in required if n not in values]
+    if missing:
+        raise fields.fail(
+            f"params.{missing[0]}",
+            f"is missing (the {name!r} model needs {', '.join(required)})",
+        )
     for focal in ("fx", "fy"):
         if focal in values and not values[focal] > 0:
             raise fields.fail(focal, f"must be > 0; got {values[focal]:g}")
@@ -500,7 +526,10 @@ def _build_camera(fields: _Fields, name: str, values: dict, image_size, pose) ->
         model = KannalaBrandtModel(params, skew=skew)
     else:
         model = cls(params)
-    return Camera(model, pose, image_size)
+    try:  # the checks of create_camera, so that a file holds no camera it would refuse
+        return create_camera(model, image_size=image_size, cam_from_world=pose)
+    except ValueError as error:
+        raise ValueError(f"{fields.label}: {error}") from None
 
 
 def _image_size(fields: _Fields, width: Any, height: Any, names=("image_width", "image_height")):

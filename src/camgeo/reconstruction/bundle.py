@@ -62,7 +62,7 @@ from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
-from camgeo.observations import Observations
+from camgeo.observations import Observations, check_observation_counts
 from camgeo.optim import (
     ParameterBlock,
     Problem,
@@ -576,6 +576,7 @@ def bundle_adjust(
             f"observations.point_idx must be < the number of points in points_world "
             f"({num_points}); got {point_idx[k]} at position {k}"
         )
+    check_observation_counts(observations, num_points=num_points, num_images=num_cameras)
     check_choice("gauge", gauge, ("auto", "none"))
     check_positive("loss_scale", loss_scale)
     refine = tuple(refine_intrinsics)
@@ -592,10 +593,6 @@ def bundle_adjust(
         pose = camera.cam_from_world
         rotations[i] = np.asarray(pose.rotation, dtype=np.float64)
         translations[i] = np.asarray(pose.translation, dtype=np.float64)
-        if not (np.all(np.isfinite(params)) and np.all(np.isfinite(rotations[i]))):
-            raise ValueError(f"cameras[{i}] must be finite; got a NaN or infinite value")
-        if not np.all(np.isfinite(translations[i])):
-            raise ValueError(f"cameras[{i}] must be finite; got a NaN or infinite value")
         if "f" in refine and params[0] != params[1]:
             raise ValueError(
                 f"refine_intrinsics 'f' ties fx = fy, so cameras must start with fx == fy; "

@@ -22,22 +22,24 @@ NB_MODULE(_core, m) {
   m.def("num_threads", &camgeo::num_threads, "The number of threads of the splitting kernels.");
   m.def("set_num_threads", &camgeo::set_num_threads, nb::arg("n"),
         "Set the number of threads of the splitting kernels (>= 1).");
-  auto camera = m.def_submodule("camera", "Camera-model kernels.");
-  camgeo::bind_camera(camera);
-  auto imaging = m.def_submodule("imaging", "Undistortion and resampling kernels.");
-  camgeo::bind_imaging(imaging);
-  auto robust = m.def_submodule("robust", "RANSAC sampling kernels.");
-  camgeo::bind_robust(robust);
-  auto pose = m.def_submodule("pose", "Absolute-pose solver kernels.");
-  camgeo::bind_pose(pose);
-  auto epipolar = m.def_submodule("epipolar", "Two-view solver and scoring kernels.");
-  camgeo::bind_epipolar(epipolar);
-  auto triangulation = m.def_submodule("triangulation", "Triangulation kernels.");
-  camgeo::bind_triangulation(triangulation);
-  auto optim = m.def_submodule("optim", "Least-squares assembly and Schur-complement kernels.");
-  camgeo::bind_optim(optim);
-  auto reconstruction = m.def_submodule("reconstruction", "Bundle-adjustment kernels.");
-  camgeo::bind_reconstruction(reconstruction);
-  auto render = m.def_submodule("render", "Ray-casting kernels of the mesh renderer.");
-  camgeo::bind_render(render);
+  struct Room {
+    const char* name;
+    const char* doc;
+    void (*bind)(nb::module_&);
+  };
+  const Room rooms[] = {
+      {"camera", "Camera-model kernels.", camgeo::bind_camera},
+      {"imaging", "Undistortion and resampling kernels.", camgeo::bind_imaging},
+      {"robust", "RANSAC sampling kernels.", camgeo::bind_robust},
+      {"pose", "Absolute-pose solver kernels.", camgeo::bind_pose},
+      {"epipolar", "Two-view solver and scoring kernels.", camgeo::bind_epipolar},
+      {"triangulation", "Triangulation kernels.", camgeo::bind_triangulation},
+      {"optim", "Least-squares assembly and Schur-complement kernels.", camgeo::bind_optim},
+      {"reconstruction", "Bundle-adjustment kernels.", camgeo::bind_reconstruction},
+      {"render", "Ray-casting kernels of the mesh renderer.", camgeo::bind_render},
+  };
+  for (const Room& room : rooms) {
+    nb::module_ sub = m.def_submodule(room.name, room.doc);
+    room.bind(sub);
+  }
 }

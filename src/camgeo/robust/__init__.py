@@ -3,7 +3,20 @@ Lives here: the problem-independent loop (batched hypotheses, MSAC, early reject
 Not here: each problem's estimator, beside its solvers (``camgeo.pose``, ``camgeo.epipolar``).
 """
 
-from camgeo.robust.ransac import Estimator, RansacResult, ransac, required_iterations
+from camgeo.robust.ransac import (
+    Estimator,
+    RansacResult,
+    achieved_confidence,
+    ransac,
+    required_iterations,
+)
 from camgeo.robust.sampling import draw_samples
 
-__all__ = ["Estimator", "RansacResult", "draw_samples", "ransac", "required_iterations"]
+__all__ = [
+    "Estimator",
+    "RansacResult",
+    "achieved_confidence",
+    "draw_samples",
+    "ransac",
+    "required_iterations",
+]

@@ -158,6 +158,12 @@ most ``_MAX_BATCH``):
    ``log(1 - confidence) / log(1 - P)`` samples, one all-inlier sample has
    been drawn with probability ``confidence``. The loop stops there (but not
    before ``min_iterations``), or at ``max_iterations``.
+6. **Honesty**: the result reports ``log10_nfa`` (the a-contrario number of
+   false alarms of the best consensus) and ``confidence`` (the stopping
+   rule read backwards: the probability that an all-inlier sample was
+   drawn); ``success`` needs NFA <= 1 and, with ``require_confidence``, the
+   confidence asked for. A run cut off by ``max_iterations`` is a failure
+   with the reason, never a model that might be a partial consensus.
 
 Randomness comes only from ``rng``: a seed reproduces a run exactly.
 """
@@ -174,7 +180,7 @@ import numpy as np
 from camgeo._validation import as_rng, check_open_interval, check_positive
 from camgeo.robust.sampling import draw_samples
 
-__all__ = ["Estimator", "RansacResult", "ransac", "required_iterations"]
+__all__ = ["Estimator", "RansacResult", "achieved_confidence", "ransac", "required_iterations"]
 
 # Batches: the first holds _FIRST_BATCH samples (before any model is known, the number
 # needed is unknown); later ones hold the samples still needed, between _MIN_BATCH and
@@ -247,11 +253,31 @@ class RansacResult:
         ``"confidence"`` (enough samples for the requested confidence) or
         ``"max_iterations"``.
     success : bool
-        A model was found, with at least ``min_inliers`` inliers and (where
-        the estimator gives the chance inlier probability) more inliers than
-        chance explains.
+        A model was found, with at least ``min_inliers`` inliers, its
+        consensus is significant against chance (``log10_nfa <= 0``, where
+        the estimator gives the chance inlier probability) and the search
+        reached its confidence (``confidence`` at least the one asked for,
+        where ``require_confidence``).
     reason : str
         Why ``success`` is False ("" when it is True).
+    log10_nfa : float
+        log10 of the a-contrario *number of false alarms* of the best
+        consensus (Moisan & Stival's ORSA, 2004; AC-RANSAC of Moulon et al.,
+        2012): the expected number of hypotheses, among the ``num_models``
+        tested, that would have as many inliers as the best one (counted on
+        the hypothesis as the solver returned it) if every data point were
+        an outlier spread over the image, ``num_models * P(Binomial(N - m,
+        p0) >= k - m)`` with ``p0`` the estimator's chance inlier
+        probability. At most 0 (NFA <= 1): chance does not explain the
+        consensus; the lower, the more significant. NaN where the estimator
+        gives no chance probability; ``inf`` without a model.
+    confidence : float
+        The probability, under RANSAC's sampling model, that at least one
+        of the ``num_iterations`` samples drawn held only inliers of the
+        returned model: ``1 - (1 - P)^num_iterations`` with ``P = prod_{i<m}
+        (k - i) / (N - i)`` for its k inliers of N (the stopping rule read
+        backwards). Below the requested confidence, a better model may have
+        been missed. 0 without a model.
     """
 
     model: np.ndarray | None
@@ -266,6 +292,8 @@ class RansacResult:
     stop_reason: str
     success: bool
     reason: str
+    log10_nfa: float = math.nan
+    confidence: float = 0.0
 
     def __repr__(self) -> str:
         head = "success" if self.success else f"failure: {self.reason}"
@@ -274,7 +302,8 @@ class RansacResult:
             f"score={self.score:.6g}, iterations={self.num_iterations}, "
             f"models={self.num_models}, degenerate={self.num_degenerate}, "
             f"rejected_early={self.num_rejected}, lo={self.num_local_optimizations}, "
-            f"stop_reason={self.stop_reason!r})"
+            f"stop_reason={self.stop_reason!r}, log10_nfa={self.log10_nfa:.3g}, "
+            f"confidence={self.confidence:.3g})"
         )
 
 
@@ -305,6 +334,28 @@ def required_iterations(
     return math.log1p(-confidence) / math.log1p(-p_good)
 
 
+def achieved_confidence(num_inliers: int, num_data: int, sample_size: int, samples: int) -> float:
+    """The probability that ``samples`` minimal samples held one all-inlier sample.
+
+    ``1 - (1 - P)^samples`` with ``P = prod_{i<m} (k - i) / (N - i)``: the
+    inverse of :func:`required_iterations`. 0 when ``k < m``.
+
+    Examples
+    --------
+    >>> round(achieved_confidence(500, 1000, 3, 69), 4)  # 50 % outliers, P3P
+    0.9999
+    """
+    k, n, m = int(num_inliers), int(num_data), int(sample_size)
+    if k < m or samples <= 0:
+        return 0.0
+    p_good = 1.0
+    for i in range(m):
+        p_good *= (k - i) / (n - i)
+    if p_good >= 1.0:
+        return 1.0
+    return -math.expm1(samples * math.log1p(-p_good))
+
+
 def ransac(
     estimator: Any,
     threshold: float,
@@ -317,6 +368,7 @@ def ransac(
     early_rejection: bool = True,
     lo_threshold_factor: float = 1.0,
     lo_inner_samples: int = 0,
+    require_confidence: bool = True,
     rng: Any = None,
 ) -> RansacResult:
     """Find the model most data agree with, robustly to outliers (LO-MSAC).
@@ -355,6 +407,13 @@ def ransac(
         model (0: none). Both options apply only to hypotheses whose inliers
         chance cannot explain (where the estimator gives the chance inlier
         probability).
+    require_confidence : bool
+        A run that stops at ``max_iterations`` before its best model reaches
+        ``confidence`` (see ``RansacResult.confidence``) is no success: a
+        model with more inliers may exist that the search did not sample
+        (at 90 % outliers, a 5-point search of 10,000 samples finds a
+        partial or chance consensus). False reports it as a success anyway
+        (an internal check that only needs some model).
     rng : numpy.random.Generator, int or None
         The randomness; a seed reproduces the run.
 
@@ -485,6 +544,17 @@ def ransac(
     stop_reason = "confidence" if drawn >= needed and drawn >= min_iterations else "max_iterations"
     reason = _failure(estimator, best_model, best_count, best_raw_count, min_inliers, threshold,
                       num_models, n, m)  # fmt: skip
+    log10_nfa = math.inf if best_model is None else math.nan
+    if best_model is not None and p0 is not None:
+        log10_nfa = _log10_nfa(best_raw_count, n, m, p0, num_models)
+    reached = achieved_confidence(best_count, n, m, drawn) if best_model is not None else 0.0
+    if not reason and require_confidence and reached < confidence:
+        reason = (
+            f"the search stopped at max_iterations={max_iterations} before reaching its "
+            f"confidence: with the best model's {best_count} inliers of {n}, an all-inlier "
+            f"sample was drawn with probability {reached:.3g} (asked: {confidence:g}); "
+            "a better model may exist (raise max_iterations)"
+        )
     counts_kw = dict(
         num_iterations=drawn,
         num_models=num_models,
@@ -492,6 +562,8 @@ def ransac(
         num_rejected=num_rejected,
         num_local_optimizations=num_lo,
         stop_reason=stop_reason,
+        log10_nfa=log10_nfa,
+        confidence=reached,
     )
     if reason:
         return RansacResult(

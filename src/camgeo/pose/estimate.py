@@ -33,6 +33,7 @@ from camgeo.pose.refine import refine_camera_pose
 from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
 from camgeo.pose.solvers._common import plane_frame, shape_of
 from camgeo.robust import RansacResult, ransac
+from camgeo.robust.ransac import _log10_nfa
 
 __all__ = ["CameraPoseResult", "find_camera_pose", "METHODS"]
 
@@ -53,8 +54,8 @@ class CameraPoseResult:
         The given intrinsics with that pose (and the given image size).
     inlier_mask : ndarray of bool, shape (N,)
         The correspondences within ``threshold_px`` of their pixels under
-        the final pose (every point, for a method without RANSAC, that
-        projects in front of the camera).
+        the final pose, whatever the method (a method without RANSAC fits
+        all correspondences, then reports those within the threshold).
     rms_error_px : float
         RMS reprojection error over the inliers, in pixels.
     covariance : ndarray, shape (6, 6)
@@ -74,6 +75,17 @@ class CameraPoseResult:
         The RMS reprojection error of each candidate over the inliers.
     ransac : RansacResult or None
         The robust stage's report (iterations, why it stopped), where it ran.
+    log10_nfa : float
+        log10 of the a-contrario number of false alarms of the inliers
+        (:class:`camgeo.robust.RansacResult`): the expected number of poses,
+        among those tested (the RANSAC hypotheses, or the one direct fit),
+        that would explain as many correspondences were the pixels
+        unrelated to the points (spread over their bounding box). ``success``
+        requires it <= 0 (NFA <= 1).
+    confidence : float
+        The probability that the search drew an all-inlier sample
+        (RANSAC's stopping rule read backwards); 1 for a direct fit of all
+        correspondences, which samples nothing.
     """
 
     cam_from_world: Pose | None
@@ -87,6 +99,8 @@ class CameraPoseResult:
     candidates: tuple[Pose, ...] = field(default=())
     candidate_errors_px: tuple[float, ...] = field(default=())
     ransac: RansacResult | None = None
+    log10_nfa: float = float("nan")
+    confidence: float = 0.0
 
     @property
     def num_inliers(self) -> int:
@@ -105,7 +119,8 @@ class CameraPoseResult:
         return (
             f"CameraPoseResult(cam_from_world={self.cam_from_world!r}, method={self.method!r}, "
             f"inliers={self.num_inliers}/{self.inlier_mask.size}, "
-            f"rms_error_px={self.rms_error_px:.4g}{extra})"
+            f"rms_error_px={self.rms_error_px:.4g}{extra}, log10_nfa={self.log10_nfa:.3g}, "
+            f"confidence={self.confidence:.3g})"
         )
 
 
@@ -165,8 +180,12 @@ def find_camera_pose(
     -------
     CameraPoseResult
         ``success=False`` and a ``reason`` for degenerate data: coincident or
-        collinear points, every point behind the camera, all correspondences
-        outliers, points the method cannot use (coplanar for DLT).
+        collinear points, fewer than 4 distinct correspondences (duplicated
+        points: three distinct points admit up to four exact poses), every
+        point behind the camera, all correspondences outliers, inliers that
+        chance explains (``log10_nfa > 0``), a RANSAC search that stopped
+        before its confidence, points the method cannot use (coplanar for
+        DLT).
 
     Raises
     ------
@@ -221,7 +240,9 @@ def find_camera_pose(
             raise ValueError(f"ippe_square needs exactly 4 correspondences; got {n}")
         square_length = check_positive("square_length", square_length)
 
-    def failure(reason, used_method, ransac_result=None):
+    def failure(reason, used_method, ransac_result=None, log10_nfa=float("nan"), conf=0.0):
+        if ransac_result is not None:
+            log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
         return CameraPoseResult(
             None,
             None,
@@ -232,6 +253,8 @@ def find_camera_pose(
             False,
             reason,
             ransac=ransac_result,
+            log10_nfa=log10_nfa,
+            confidence=conf,
         )
 
     rays, valid = model.unproject(pixels, check_finite=False)
@@ -246,6 +269,15 @@ def find_camera_pose(
     if shape in ("coincident", "collinear"):
         return failure(f"the world points are {shape}: the pose is not determined", method)
     planar = shape == "planar"
+    groups = _distinct_groups(points)
+    num_distinct = int(groups.max()) + 1
+    if num_distinct < _MIN_DISTINCT:
+        return failure(
+            f"only {num_distinct} distinct world points among {n} correspondences (the others "
+            "repeat them): "
+            f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses",
+            method,
+        )
 
     ransac_result = None
     used = method
@@ -326,13 +358,38 @@ def find_camera_pose(
     best = order[0]
     cam_from_world = poses[best]
     pixel_errors = _pixel_errors(model, cam_from_world, points, pixels)
-    if used == "p3p_ransac":
-        inlier_mask = pixel_errors < threshold_px
-    else:
-        inlier_mask = np.isfinite(pixel_errors)
-    if not inlier_mask.any():
+    inlier_mask = pixel_errors < threshold_px
+    if not np.isfinite(pixel_errors).any():
         return failure(
             "every point lies behind the camera under the best pose", used, ransac_result
+        )
+    if ransac_result is not None:
+        log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
+    else:
+        # A direct fit is one test: its inliers against chance, the pose fixed by 3 points.
+        extent = np.maximum(np.ptp(pixels, axis=0), 1.0)
+        p0 = min(1.0, np.pi * threshold_px**2 / float(extent[0] * extent[1]))
+        count = int(np.count_nonzero(inlier_mask))
+        log10_nfa = _log10_nfa(count, n, 3, p0, 1) if count >= 3 else float("inf")
+        conf = 1.0
+    distinct_inliers = len(np.unique(groups[inlier_mask]))
+    if distinct_inliers < _MIN_DISTINCT:
+        return failure(
+            f"{distinct_inliers} distinct world points lie within threshold_px={threshold_px:g} "
+            f"of the best pose; at least {_MIN_DISTINCT} are needed",
+            used,
+            ransac_result,
+            log10_nfa,
+            conf,
+        )
+    if not log10_nfa <= 0.0:
+        return failure(
+            f"the {int(np.count_nonzero(inlier_mask))} inliers of {n} are what chance gives "
+            f"(log10 NFA = {log10_nfa:.3g} > 0)",
+            used,
+            ransac_result,
+            log10_nfa,
+            conf,
         )
     candidates, candidate_errors = (), ()
     if len(poses) == 2:
@@ -350,7 +407,25 @@ def find_camera_pose(
         candidates,
         candidate_errors,
         ransac_result,
+        log10_nfa,
+        conf,
     )
+
+
+# World points closer than this (relative to the size of the point set) are one point repeated:
+# copies observed at the same or at different pixels are repeated measurements of one point and
+# add no constraint that decides between the poses of the distinct points.
+_DISTINCT_RTOL = 1e-7
+# Distinct correspondences a pose needs: three admit up to four exact poses (P3P), a fourth
+# decides between them.
+_MIN_DISTINCT = 4
+
+
+def _distinct_groups(points) -> np.ndarray:
+    """An id (N,) int per world point, equal for repeats (to a tolerance), 0..K-1."""
+    scale = max(float(np.ptp(points, axis=0).max()), float(np.abs(points).max()), 1e-300)
+    _, groups = np.unique(np.round(points / (_DISTINCT_RTOL * scale)), axis=0, return_inverse=True)
+    return groups.reshape(-1)
 
 
 def _pixel_errors(model, cam_from_world, points, pixels) -> np.ndarray:

@@ -12,6 +12,7 @@ scene for the fundamental matrix. Where a homography explains the inliers
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +20,13 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo._validation import as_float_arrays, as_rng, check_open_interval, check_positive
-from camgeo.epipolar.decompose import CAM2_FROM_CAM1, poses_from_essential
+from camgeo.epipolar import _model_selection as selection
+from camgeo.epipolar.decompose import (
+    CAM2_FROM_CAM1,
+    decompose_homography,
+    essential_from_pose,
+    poses_from_essential,
+)
 from camgeo.epipolar.estimators import (
     EssentialEstimator,
     FundamentalEstimator,
@@ -42,16 +49,9 @@ __all__ = [
     "recover_relative_pose",
 ]
 
-# A homography (or a rotation) "explains the data" when at least this fraction of the
-# epipolar inliers are its inliers at the same threshold: then F is not determined
-# (a planar scene or a pure rotation), and E's translation is not when a rotation does.
-_DEGENERATE_FRACTION = 0.9
-# The homography check of the fundamental estimator runs on at most this many inliers, with
-# at most this many samples: if a homography explains >= 90 % of them, a 4-point sample is
-# all-inlier with probability >= 0.65, and 30 samples miss it with probability < 1e-13; the
-# fraction of 200 pairs is within 5 % of the true one (2.5 standard deviations).
-_DEGENERACY_SUBSET = 200
-_DEGENERACY_ITERATIONS = 30
+# Whether a homography or a rotation explains the inliers of E or F (a planar scene, a pure
+# rotation) is decided by Torr's GRIC (:mod:`camgeo.epipolar._model_selection`): a comparison of
+# the models' residuals in units of the noise, sound at any noise level.
 # The local optimization of the fundamental estimator: an inner RANSAC of 10 7-point samples
 # among the points within 2 thresholds, then refits that shrink that threshold to 1. Noisy
 # 7-point models, and those of samples with one outlier, agree with the true F only near their
@@ -95,9 +95,18 @@ class FundamentalResult:
         Why ``success`` is False ("" otherwise).
     degeneracy : str
         ``""``, or ``"planar or pure rotation"`` when a homography explains
-        the inliers (then ``success`` is False: F is not determined).
+        the inliers at least as well as F (Torr's GRIC): then ``success`` is
+        False, as F is not determined (a one-parameter family of F fits, and
+        the epipole of any one of them is arbitrary); the caller can fit a
+        homography instead (:func:`find_homography`).
     ransac : RansacResult or None
         The engine's counts.
+    log10_nfa : float
+        log10 of the a-contrario number of false alarms of the consensus
+        (:class:`camgeo.robust.RansacResult`); success needs it <= 0.
+    confidence : float
+        The probability that the search drew an all-inlier sample (the
+        stopping rule read backwards); success needs the one asked for.
     """
 
     fundamental: np.ndarray | None
@@ -106,6 +115,8 @@ class FundamentalResult:
     reason: str = ""
     degeneracy: str = ""
     ransac: RansacResult | None = None
+    log10_nfa: float = float("nan")
+    confidence: float = 0.0
 
     @property
     def num_inliers(self) -> int:
@@ -130,6 +141,11 @@ class HomographyResult:
     success : bool
     reason : str
     ransac : RansacResult or None
+    log10_nfa : float
+        log10 of the a-contrario number of false alarms of the consensus
+        (:class:`camgeo.robust.RansacResult`); success needs it <= 0.
+    confidence : float
+        The probability that the search drew an all-inlier sample.
     """
 
     homography: np.ndarray | None
@@ -138,6 +154,8 @@ class HomographyResult:
     success: bool
     reason: str = ""
     ransac: RansacResult | None = None
+    log10_nfa: float = float("nan")
+    confidence: float = 0.0
 
     @property
     def num_inliers(self) -> int:
@@ -202,10 +220,27 @@ class EssentialResult:
     success : bool
     reason : str
     degeneracy : str
-        ``""``, ``"planar"`` (a homography explains the inliers: E is still
-        determined, by the 5-point solver) or ``"pure rotation"`` (then
-        ``success`` is False: the baseline is zero).
+        ``""``, ``"planar"`` or ``"pure rotation"``, as Torr's GRIC selects
+        among E, a homography and a rotation on the inliers. ``"pure
+        rotation"``: ``success`` is False (zero baseline: the translation
+        is not determined). ``"planar"``: a homography explains the inliers
+        as well as E, and the relative pose comes from its decomposition,
+        which has a two-fold ambiguity: both candidates are in
+        ``candidates``; ``success`` is True only when cheirality leaves one
+        (the other puts fewer than half as many points in front), and False
+        with the reason when both remain.
     ransac : RansacResult or None
+    candidates : tuple of (Pose, float)
+        For ``degeneracy="planar"``: the physically valid decompositions of
+        the homography, ``(cam2_from_cam1, score)`` pairs best first, the
+        score the fraction of the near pairs triangulated in front of both
+        cameras (unit-norm translations). Empty otherwise.
+    log10_nfa : float
+        log10 of the a-contrario number of false alarms of the consensus
+        (:class:`camgeo.robust.RansacResult`); success needs it <= 0.
+    confidence : float
+        The probability that the search drew an all-inlier sample (the
+        stopping rule read backwards); success needs the one asked for.
     """
 
     essential: np.ndarray | None
@@ -215,6 +250,9 @@ class EssentialResult:
     reason: str = ""
     degeneracy: str = ""
     ransac: RansacResult | None = None
+    candidates: tuple = ()
+    log10_nfa: float = float("nan")
+    confidence: float = 0.0
 
     @property
     def num_inliers(self) -> int:
@@ -297,25 +335,52 @@ def find_fundamental_matrix(
         return FundamentalResult(None, fail_mask, False, "identical points in both views")
     estimator = FundamentalEstimator(p1, p2)
     result = ransac(estimator, threshold_px, rng=rng, **options, **_FUNDAMENTAL_LO)
+    honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
-        return FundamentalResult(None, fail_mask, False, result.reason, ransac=result)
+        return FundamentalResult(None, fail_mask, False, result.reason, **honesty)
     fundamental, mask = result.model, result.inlier_mask
     refit, valid = _fundamental_final(estimator, fundamental, mask, threshold_px)
     if refit is not None:
         fundamental = refit
         mask = estimator.squared_errors(fundamental[None])[0] < threshold_px**2
-    h_fraction = _homography_fraction(p1[mask], p2[mask], threshold_px, rng)
-    if h_fraction >= _DEGENERATE_FRACTION or not valid:
+    errors = estimator.squared_errors(fundamental[None])[0]
+    planar = _fundamental_is_planar(p1, p2, errors, threshold_px, rng) if valid else None
+    if planar is not None or not valid:
+        detail = "the inliers are degenerate for the 8-point fit" if planar is None else planar
         return FundamentalResult(
             None,
             fail_mask,
             False,
-            f"a planar scene or a pure rotation: a homography explains {100 * h_fraction:.0f} % "
-            "of the inliers, so the fundamental matrix is not determined",
+            f"a planar scene or a pure rotation: {detail}, so the fundamental matrix (and its "
+            "epipole) is not determined",
             degeneracy="planar or pure rotation",
-            ransac=result,
+            **honesty,
         )
-    return FundamentalResult(fundamental, mask, True, ransac=result)
+    return FundamentalResult(fundamental, mask, True, **honesty)
+
+
+def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng):
+    """The reason when a homography explains the pairs near F as well as F does (GRIC), or None.
+
+    The homography is fitted robustly to all pairs, not only to F's inliers: on a planar scene
+    the 7-point search can stop at an F that explains part of the plane, which the homography
+    explains whole. Both models are compared on the pairs near either.
+    """
+    bound_sq = (selection.SUPPORT * threshold_px) ** 2
+    h = selection.fit_homography(p1, p2, threshold_px, rng)
+    if h is None:
+        return None
+    errors_h = selection.homography_sampson_sq(h, p1, p2)
+    near = np.flatnonzero((errors_f < bound_sq) | (errors_h < bound_sq))
+    sigma_sq = selection.noise_sigma_sq(errors_f[errors_f < bound_sq], bound_sq)
+    gric_f = selection.gric(errors_f[near], sigma_sq, 3, 7)
+    gric_h = selection.gric(errors_h[near], sigma_sq, 2, 8)
+    if gric_h > gric_f:
+        return None
+    return (
+        f"a homography explains the {len(near)} pairs near F or near it as well as F does "
+        f"(GRIC {gric_h:.1f} <= {gric_f:.1f}, noise {np.sqrt(sigma_sq):.2g} px)"
+    )
 
 
 def _fundamental_final(estimator, fundamental, mask, threshold_px):
@@ -333,18 +398,6 @@ def _identical(p1, p2) -> bool:
     """All pairs equal (to rounding): no motion at all, nothing to estimate."""
     scale = max(float(np.abs(p1).max()), 1.0)
     return bool(np.all(np.abs(p1 - p2) <= 1e-9 * scale))
-
-
-def _homography_fraction(p1, p2, threshold_px, rng) -> float:
-    """The fraction of the pairs that a robust homography explains within the threshold."""
-    if len(p1) < 5:
-        return 1.0
-    if len(p1) > _DEGENERACY_SUBSET:
-        keep = rng.choice(len(p1), _DEGENERACY_SUBSET, replace=False)
-        p1, p2 = p1[keep], p2[keep]
-    estimator = HomographyEstimator(p1, p2)
-    result = ransac(estimator, threshold_px, max_iterations=_DEGENERACY_ITERATIONS, rng=rng)
-    return result.num_inliers / len(p1) if result.success else 0.0
 
 
 # Homography ----------------------------------------------------------------------------------
@@ -403,14 +456,15 @@ def find_homography(
     n = len(p1)
     estimator = HomographyEstimator(p1, p2)
     result = ransac(estimator, threshold_px, rng=rng, **options)
+    honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
         return HomographyResult(None, np.zeros(n, dtype=bool), np.inf, False, result.reason,
-                                ransac=result)  # fmt: skip
+                                **honesty)  # fmt: skip
     h, mask = result.model, result.inlier_mask
     errors = estimator.squared_errors(h[None])[0]
     rms = float(np.sqrt(np.mean(errors[mask])))
     return HomographyResult(h / h[2, 2] if abs(h[2, 2]) > 1e-12 else h, mask, rms, True,
-                            ransac=result)  # fmt: skip
+                            **honesty)  # fmt: skip
 
 
 # Essential -----------------------------------------------------------------------------------
@@ -505,37 +559,181 @@ def find_essential_matrix(
     )
     rng = as_rng(rng)
     result = ransac(estimator, threshold_px, rng=rng, **options)
+    honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
-        return EssentialResult(None, None, fail_mask, False, result.reason, ransac=result)
+        return EssentialResult(None, None, fail_mask, False, result.reason, **honesty)
     essential, mask = _final_essential(estimator, result.model, result.inlier_mask, threshold_px)
+    selected = _essential_selection(estimator, essential, threshold_px, rng)
+    if selected is not None and selected[0] == "pure rotation":
+        return EssentialResult(None, None, fail_mask, False,
+                               f"zero baseline (pure rotation): {selected[1]}, so the translation "
+                               "is not determined", degeneracy="pure rotation",
+                               **honesty)  # fmt: skip
     inliers = np.flatnonzero(mask)
-    t_angle = threshold_px / focal
-    rot_fraction = _rotation_fraction(rays1[inliers], rays2[inliers], t_angle)
-    if rot_fraction >= _DEGENERATE_FRACTION:
-        return EssentialResult(
-            None,
-            None,
-            fail_mask,
-            False,
-            f"zero baseline (pure rotation): a rotation explains {100 * rot_fraction:.0f} % of "
-            "the inliers, so the translation is not determined",
-            degeneracy="pure rotation",
-            ransac=result,
-        )
-    pose = _recover_from_rays(essential, rays1[inliers], rays2[inliers])
+    pose = _recover_from_rays(essential, estimator.rays1[inliers], estimator.rays2[inliers])
     if not pose.success:
-        return EssentialResult(None, None, fail_mask, False, pose.reason, ransac=result)
+        return EssentialResult(None, None, fail_mask, False, pose.reason, **honesty)
     cam2_from_cam1 = pose.cam2_from_cam1
     mask = mask.copy()
     mask[inliers] = pose.in_front
+    if selected is not None:
+        return _planar_essential(estimator, selected, threshold_px, fail_mask, honesty,
+                                 (essential, cam2_from_cam1, mask))  # fmt: skip
     if pose.num_in_front <= EssentialEstimator.sample_size:
         return EssentialResult(None, None, fail_mask, False,
                                f"only {pose.num_in_front} inliers lie in front of both cameras",
-                               ransac=result)  # fmt: skip
-    h_fraction = _ray_homography_fraction(rays1[mask], rays2[mask], t_angle)
-    degeneracy = "planar" if h_fraction >= _DEGENERATE_FRACTION else ""
-    return EssentialResult(essential, cam2_from_cam1, mask, True, degeneracy=degeneracy,
-                           ransac=result)  # fmt: skip
+                               **honesty)  # fmt: skip
+    return EssentialResult(essential, cam2_from_cam1, mask, True, **honesty)
+
+
+def _pseudo_pixels(rays, focal):
+    """``focal * (x / z, y / z)`` (N, 2) of rays (N, 3) (z > 0 where used): a pinhole's pixels."""
+    z = np.where(rays[:, 2] > 1e-12, rays[:, 2], 1e-12)
+    return focal * rays[:, :2] / z[:, None]
+
+
+def _essential_selection(estimator, essential, threshold_px, rng):
+    """GRIC among E, a rotation and a homography on the pairs near E or near the homography.
+
+    Returns None when E wins, ``("pure rotation", detail)`` or ``("planar", detail, h, near)``
+    with the homography ``h`` of the pseudo-pixels (:func:`_pseudo_pixels`) and the pairs
+    ``near`` (indices) it was compared on. The homography is fitted robustly to all pairs in
+    front of both cameras (as in :func:`_fundamental_is_planar`), the rotation to the pairs
+    near the homography.
+    """
+    rays1, rays2, focal = estimator.rays1, estimator.rays2, estimator.focal_px
+    errors_e = estimator.squared_errors(essential[None])[0]
+    bound_sq = (selection.SUPPORT * threshold_px) ** 2
+    front = np.flatnonzero((rays1[:, 2] > 1e-6) & (rays2[:, 2] > 1e-6))
+    if len(front) < 8:
+        return None
+    q1, q2 = _pseudo_pixels(rays1[front], focal), _pseudo_pixels(rays2[front], focal)
+    h = selection.fit_homography(q1, q2, threshold_px, rng)
+    if h is None:
+        return None
+    errors_h = selection.homography_sampson_sq(h, q1, q2)
+    errors_e = errors_e[front]
+    close = (errors_e < bound_sq) | (errors_h < bound_sq)
+    if np.count_nonzero(close) < 8:
+        return None
+    near_h = errors_h < bound_sq
+    rotation = selection.fit_rotation(rays1[front][near_h], rays2[front][near_h],
+                                      threshold_px / focal)  # fmt: skip
+    k, k_inv = np.diag([focal, focal, 1.0]), np.diag([1.0 / focal, 1.0 / focal, 1.0])
+    errors_r = selection.homography_sampson_sq(k @ rotation @ k_inv, q1[close], q2[close])
+    sigma_sq = selection.noise_sigma_sq(errors_e[errors_e < bound_sq], bound_sq)
+    grics = {
+        "": selection.gric(errors_e[close], sigma_sq, 3, 5, selection.LAMBDA1_ROTATION),
+        "pure rotation": selection.gric(errors_r, sigma_sq, 2, 3, selection.LAMBDA1_ROTATION),
+        "planar": selection.gric(errors_h[close], sigma_sq, 2, 8, selection.LAMBDA1_ROTATION),
+    }
+    winner = min(grics, key=grics.get)
+    if winner == "":
+        return None
+    detail = (
+        f"a {'rotation' if winner == 'pure rotation' else 'homography'} explains the "
+        f"{int(np.count_nonzero(close))} pairs near E or near it as well as E does (GRIC "
+        f"{grics[winner]:.1f} <= {grics['']:.1f}, noise {np.sqrt(sigma_sq):.2g} px)"
+    )
+    if winner == "pure rotation":
+        return (winner, detail)
+    return (winner, detail, h, front[close])
+
+
+def _planar_essential(estimator, selected, threshold_px, fail_mask, honesty, found):
+    """The result of a planar scene: the decompositions of the homography, ranked.
+
+    Each physically valid decomposition (points in front of both cameras) is scored by the
+    pairs its essential matrix explains (within the threshold, in front). On a planar scene
+    the two best explain the same pairs; points off the plane decide between them. The
+    decision is a sign test: of the pairs that one explains and the other does not, the
+    best must hold so many that a fair coin would give as many with probability below
+    ``_PLANAR_SIGN_LEVEL``; otherwise the ambiguity stands and ``success`` is False.
+    ``found`` is the RANSAC result (E, pose, inliers), kept when its pose is the best
+    candidate's (it is fitted to every inlier, off the plane too).
+    """
+    _, detail, h, near = selected
+    rays1, rays2, focal = estimator.rays1, estimator.rays2, estimator.focal_px
+    decomposition = decompose_homography(h, np.diag([focal, focal, 1.0]))
+    scored = []
+    for index in range(decomposition.num_solutions):
+        rotation = np.asarray(decomposition.cams2_from_cam1.rotation[index])
+        translation = np.asarray(decomposition.cams2_from_cam1.translation[index])
+        norm = float(np.linalg.norm(translation))
+        if not norm > 1e-12:
+            continue
+        translation = translation / norm
+        pose = Pose._trusted(rotation.copy(), translation.copy(), CAM2_FROM_CAM1)
+        errors = estimator.squared_errors(essential_from_pose(pose)[None])[0]
+        mask = errors < threshold_px**2
+        idx = np.flatnonzero(mask)
+        _, valid = triangulate_rays(rays1[idx], rays2[idx], rotation, translation, "midpoint")
+        mask[idx] = valid
+        if np.count_nonzero(mask) == 0:
+            continue
+        scored.append((pose, mask))
+    scored.sort(key=lambda item: -int(np.count_nonzero(item[1])))
+    if not scored:
+        return EssentialResult(None, None, fail_mask, False,
+                               f"a planar scene ({detail}) whose homography has no decomposition "
+                               "with points in front of both cameras", degeneracy="planar",
+                               **honesty)  # fmt: skip
+    total = float(np.count_nonzero(scored[0][1]))
+    candidates = tuple((pose, float(np.count_nonzero(m)) / total) for pose, m in scored[:2])
+    decided = len(scored) == 1
+    if not decided:
+        only_best = int(np.count_nonzero(scored[0][1] & ~scored[1][1]))
+        only_second = int(np.count_nonzero(scored[1][1] & ~scored[0][1]))
+        tail = _log_binomial_half_tail(only_best, only_best + only_second)
+        decided = tail < np.log(_PLANAR_SIGN_LEVEL)
+    if not decided:
+        return EssentialResult(None, None, fail_mask, False,
+                               f"a planar scene ({detail}): two relative poses explain it (the "
+                               "two-fold ambiguity of a homography; no points off the plane "
+                               "decide), see candidates", degeneracy="planar",
+                               candidates=candidates, **honesty)  # fmt: skip
+    best_pose, best_mask = scored[0]
+    essential, pose, mask = found
+    if np.count_nonzero(mask) < np.count_nonzero(best_mask):
+        # The search stopped at the other candidate, or short of the plane: refit from the best.
+        essential, mask = _final_essential(estimator, essential_from_pose(best_pose), best_mask,
+                                           threshold_px)  # fmt: skip
+        inliers = np.flatnonzero(mask)
+        recovered = _recover_from_rays(essential, rays1[inliers], rays2[inliers])
+        if not recovered.success or (
+            float(recovered.cam2_from_cam1.rotation_angle_to(best_pose))
+            > np.radians(_PLANAR_AGREE_DEG)
+        ):
+            essential, pose, mask = essential_from_pose(best_pose), best_pose, best_mask
+        else:
+            pose = recovered.cam2_from_cam1
+            mask = mask.copy()
+            mask[inliers] = recovered.in_front
+    if np.count_nonzero(mask) <= EssentialEstimator.sample_size:
+        return EssentialResult(None, None, fail_mask, False,
+                               f"a planar scene ({detail}) whose best relative pose leaves "
+                               f"{int(np.count_nonzero(mask))} inliers", degeneracy="planar",
+                               candidates=candidates, **honesty)  # fmt: skip
+    return EssentialResult(essential, pose, mask, True, degeneracy="planar",
+                           candidates=candidates, **honesty)  # fmt: skip
+
+
+# The sign test of a planar scene's two candidates, and the angle within which a refit from the
+# best candidate must stay to be reported instead of it (fitted to all inliers, it is the more
+# accurate).
+_PLANAR_SIGN_LEVEL = 1e-3
+_PLANAR_AGREE_DEG = 2.0
+
+
+def _log_binomial_half_tail(k: int, n: int) -> float:
+    """``log P(X >= k)`` for ``X ~ Binomial(n, 1/2)``."""
+    if k <= 0:
+        return 0.0
+    j = np.arange(k, n + 1)
+    logs = [math.lgamma(n + 1) - math.lgamma(i + 1) - math.lgamma(n - i + 1) for i in j]
+    logs = np.array(logs) - n * math.log(2.0)
+    top = float(logs.max())
+    return top + math.log(float(np.sum(np.exp(logs - top))))
 
 
 # Final refinement: iteratively reweighted Levenberg-Marquardt on the pairs within
@@ -570,36 +768,6 @@ def _final_essential(estimator, essential, mask, threshold_px):
         if np.count_nonzero(errors < t2) >= _FINAL_KEEP * count:
             best = (refit, errors < t2)
     return best
-
-
-def _rotation_fraction(rays1, rays2, t_angle) -> float:
-    """Fraction of ray pairs a single rotation ``y2 = R y1`` explains (Kabsch on all pairs)."""
-    if len(rays1) < 3:
-        return 1.0
-    u, _, vt = np.linalg.svd(rays2.T @ rays1)
-    d = np.sign(np.linalg.det(u @ vt))
-    rotation = u @ np.diag([1.0, 1.0, d]) @ vt
-    angle = np.linalg.norm(np.cross(rays1 @ rotation.T, rays2), axis=1)
-    return float(np.mean(angle < t_angle))
-
-
-def _ray_homography_fraction(rays1, rays2, t_angle) -> float:
-    """Fraction of ray pairs a homography ``y2 ~ H y1`` (linear fit on all pairs) explains."""
-    if len(rays1) < 8:
-        return 0.0
-    rows = []
-    for k in range(3):  # y2 x (H y1) = 0
-        a, b = (k + 1) % 3, (k + 2) % 3
-        row = np.zeros((len(rays1), 3, 3))
-        row[:, b] = rays2[:, a : a + 1] * rays1
-        row[:, a] = -rays2[:, b : b + 1] * rays1
-        rows.append(row.reshape(-1, 9))
-    system = np.concatenate(rows)
-    h = np.linalg.svd(system.T @ system)[2][-1].reshape(3, 3)
-    mapped = rays1 @ h.T
-    mapped /= np.linalg.norm(mapped, axis=1, keepdims=True).clip(1e-300)
-    sin = np.linalg.norm(np.cross(mapped, rays2), axis=1)
-    return float(np.mean(sin < t_angle))
 
 
 # Relative pose -------------------------------------------------------------------------------

@@ -1,0 +1,167 @@
+"""Two-view model selection: does a homography or a rotation explain what E or F explains?
+
+A planar scene or a pure rotation leaves the fundamental matrix undetermined
+(a one-parameter family of F fits it), and a pure rotation leaves the
+translation of E undetermined. The data then fits a model of lower dimension
+(a homography, a rotation) about as well as it fits E or F. Which one to
+believe is a model selection problem, decided here with Torr's GRIC
+(Geometric Robust Information Criterion: P. Torr, "An assessment of
+information criteria for motion model selection", CVPR 1997; "Geometric
+motion segmentation and model selection", Phil. Trans. R. Soc. A 1998), as
+in Pollefeys' and ORB-SLAM's initializers::
+
+    GRIC = sum_i min(e_i^2 / sigma^2, lambda3 (r - d)) + lambda1 d n + lambda2 k
+
+with r = 4 (a correspondence is a point of R^4), d the dimension of the
+model's manifold (3 for E and F, 2 for a homography or a rotation), k its
+number of parameters (F 7, E 5, H 8, a rotation 3), n the number of pairs,
+``lambda2 = log(r n)``, ``lambda3 = 2``, and ``e_i`` the distance of pair i to
+the manifold (the Sampson distance in R^4, of ``x2^T F x1 = 0`` and of
+``x2 ~ H x1``). The model of least GRIC wins.
+
+``lambda1``, the cost of one more dimension per point, is Torr's ``log r =
+1.39`` between E or F and a homography, and 2 (Kanatani's geometric AIC,
+"Geometric information criterion for model selection", IJCV 1998) between E
+and a rotation (and between E, a rotation and a homography when E is compared
+with both): a pure rotation seen in a field of
+view of 30 degrees is nearly degenerate for E in one more way (a rotation
+about an axis in the image plane looks like a translation along it), so E
+fits the noise of a rotation with residuals about half of sigma^2 chi^2(1),
+and with ``log r`` a rotation lost to E in 10 of 18 sweeps (0.3-1 px noise);
+with 2 it lost none, and a 0.3-unit baseline at depth 4.5-7.5 was still
+found in all 18. With 2 between F and a homography, a low-parallax pair of
+ORB matches (93 F inliers, 29 homography inliers at 1 px) read as planar:
+there Torr's value holds.
+
+Why GRIC rather than the fraction of the inliers a homography explains at the
+threshold (what camgeo did before: right at 0.2 px of noise, wrong at 0.35 px
+with a 1 px threshold): it compares the residuals of the two models with
+each other, in units of the noise, so it holds at any noise level; and its
+cap makes outliers cost each model a bounded amount.
+
+The noise ``sigma`` is estimated from the residuals of the general model
+(E or F) on the pairs within 3 thresholds of it, whose squared Sampson
+distances are ``sigma^2 chi^2(1)`` truncated at (3 t)^2: the median of a
+truncated chi-square fixes ``sigma`` (bisection), so that a noise level near
+the threshold is not under-estimated. Every GRIC is computed on those same
+pairs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from camgeo.epipolar.estimators import HomographyEstimator
+from camgeo.robust.ransac import ransac
+
+__all__ = ["gric", "noise_sigma_sq", "homography_sampson_sq", "fit_homography", "fit_rotation"]
+
+# The pairs whose GRIC is compared: within this many thresholds of the general model.
+SUPPORT = 3.0
+# Torr's constants: lambda3 caps an outlier's cost at lambda3 (r - d).
+_R = 4
+_LAMBDA3 = 2.0
+#: lambda1 of the comparison of E with a rotation (see the module docstring).
+LAMBDA1_ROTATION = 2.0
+
+
+def gric(
+    errors_sq: np.ndarray, sigma_sq: float, d: int, k: int, lambda1: float = math.log(_R)
+) -> float:
+    """Torr's GRIC of squared manifold distances (n,), noise variance, dimension d, k params."""
+    n = len(errors_sq)
+    rho = np.minimum(errors_sq / sigma_sq, _LAMBDA3 * (_R - d))
+    return float(np.sum(rho) + lambda1 * d * n + math.log(_R * max(n, 1)) * k)
+
+
+def _chi2_1_cdf(x: float) -> float:
+    return math.erf(math.sqrt(max(x, 0.0) / 2.0))
+
+
+def noise_sigma_sq(errors_sq: np.ndarray, bound_sq: float) -> float:
+    """The noise variance ``s`` of squared Sampson distances ``s chi^2(1)`` seen below a bound.
+
+    Solves ``F(m / s) = F(bound_sq / s) / 2`` by bisection, with ``m`` the median of
+    ``errors_sq`` (n,) and F the chi^2(1) CDF: the median of a chi-square truncated at the
+    bound. When even ``s = bound_sq`` leaves the median too high (the errors look uniform
+    below the bound: the noise is at least the bound's scale), returns ``bound_sq``.
+    """
+    m = float(np.median(errors_sq)) if len(errors_sq) else 0.0
+    if not m > 0.0:
+        return max(bound_sq * 1e-6, 1e-12)
+
+    def excess(s):  # > 0 while s is too small
+        return _chi2_1_cdf(m / s) - 0.5 * _chi2_1_cdf(bound_sq / s)
+
+    lo, hi = m / 10.0, bound_sq
+    if excess(hi) > 0.0:
+        return bound_sq
+    for _ in range(50):
+        mid = math.sqrt(lo * hi)
+        if excess(mid) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
+
+
+def homography_sampson_sq(h: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """Squared Sampson distances (n,) in R^4 of pairs (n, 2) to ``x2 ~ H x1``.
+
+    The residual ``r = pi(H x1) - x2`` (2,) has the Jacobian ``[A, -I]`` in
+    ``(x1, x2)``, ``A = d pi(H x1) / d x1``; the first-order distance is
+    ``r^T (I + A A^T)^-1 r``. ``inf`` where ``H x1`` is at infinity.
+    """
+    hx = p1 @ h[:2, :2].T + h[:2, 2]
+    w = p1 @ h[2, :2] + h[2, 2]
+    ok = np.abs(w) > 1e-12
+    w = np.where(ok, w, 1.0)
+    u = hx / w[:, None]
+    r = u - p2
+    a = (h[None, :2, :2] - u[:, :, None] * h[None, 2:3, :2]) / w[:, None, None]  # (n, 2, 2)
+    m = np.eye(2) + a @ np.swapaxes(a, 1, 2)
+    det = m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]
+    q = m[:, 1, 1] * r[:, 0] ** 2 - 2 * m[:, 0, 1] * r[:, 0] * r[:, 1] + m[:, 0, 0] * r[:, 1] ** 2
+    return np.where(ok, q / det, np.inf)
+
+
+def fit_homography(p1, p2, threshold_px, rng):
+    """A robust homography of pairs (n, 2), refitted to its inliers; None when none is found.
+
+    LO-RANSAC on the transfer error at ``SUPPORT`` thresholds (the transfer error carries the
+    noise of both images), then least-squares refits on the pairs of small Sampson distance.
+    """
+    if len(p1) < 5:
+        return None
+    estimator = HomographyEstimator(p1, p2)
+    result = ransac(estimator, SUPPORT * threshold_px, max_iterations=300, require_confidence=False,
+                    rng=rng)  # fmt: skip
+    if result.model is None:
+        return None
+    h = result.model
+    for _ in range(3):
+        near = np.flatnonzero(homography_sampson_sq(h, p1, p2) < (SUPPORT * threshold_px) ** 2)
+        if len(near) < 5:
+            break
+        refit = estimator.refine(h, near)
+        if refit is None:
+            break
+        h = refit
+    return h
+
+
+def fit_rotation(rays1, rays2, t_angle):
+    """A rotation ``y2 = R y1`` of unit ray pairs (n, 3): Kabsch, refitted to the near pairs."""
+    use = np.arange(len(rays1))
+    rotation = np.eye(3)
+    for _ in range(4):
+        if len(use) < 3:
+            break
+        u, _, vt = np.linalg.svd(rays2[use].T @ rays1[use])
+        d = np.sign(np.linalg.det(u @ vt))
+        rotation = u @ np.diag([1.0, 1.0, d]) @ vt
+        angle = np.linalg.norm(np.cross(rays1 @ rotation.T, rays2), axis=1)
+        use = np.flatnonzero(angle < SUPPORT * t_angle)
+    return rotation

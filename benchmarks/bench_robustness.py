@@ -113,14 +113,16 @@ def make_problem(estimator: str, seed: int, *, kind: str | None = None, ratio=No
     if estimator == "homography":
         normal_d = normal / 6.0
         out["H"] = K @ (np.asarray(rotation) + np.outer(translation, normal_d)) @ np.linalg.inv(K)
-    answerable = kind not in ("chance", "duplicates")
+    # Five distinct pairs fix a homography (one to spare) but not E (up to 10 solutions) or F.
+    answerable = kind != "chance" and (kind != "duplicates" or estimator == "homography")
     if estimator == "essential" and kind == "pure_rotation":
         answerable = False
     if estimator == "fundamental" and kind in ("pure_rotation", "planar"):
         answerable = False
-    if num_in < 8:
-        answerable = answerable and estimator == "pnp"
-    out["answerable"] = answerable
+    # A model needs one inlier beyond its minimal sample to be checked at all.
+    minimal = {"essential": 5, "fundamental": 7, "homography": 4}[estimator]
+    distinct = min(num_in, 5) if kind == "duplicates" else num_in
+    out["answerable"] = answerable and distinct > minimal
     return out
 
 

@@ -35,7 +35,7 @@ from camgeo.epipolar.estimators import (
     refine_essential,
 )
 from camgeo.lie.se3 import Pose
-from camgeo.robust.ransac import RansacResult, ransac
+from camgeo.robust.ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
 from camgeo.triangulation.two_view import triangulate_rays
 
 __all__ = [
@@ -76,7 +76,9 @@ def _pairs(pixels1, pixels2, minimum, check_finite):
 def _ransac_options(threshold_px, confidence, max_iterations):
     threshold_px = check_positive("threshold_px", threshold_px)
     confidence = check_open_interval("confidence", confidence, 0.0, 1.0)
-    return threshold_px, dict(confidence=confidence, max_iterations=max_iterations)
+    return threshold_px, dict(
+        confidence=confidence, max_iterations=max_iterations, max_log10_nfa=ESTIMATOR_MAX_LOG10_NFA
+    )
 
 
 @dataclass(frozen=True, repr=False)
@@ -103,7 +105,8 @@ class FundamentalResult:
         The engine's counts.
     log10_nfa : float
         log10 of the a-contrario number of false alarms of the consensus
-        (:class:`camgeo.robust.RansacResult`); success needs it <= 0.
+        (:class:`camgeo.robust.RansacResult`); success needs it <= -2
+        (NFA <= 0.01).
     confidence : float
         The probability that the search drew an all-inlier sample (the
         stopping rule read backwards); success needs the one asked for.
@@ -143,7 +146,8 @@ class HomographyResult:
     ransac : RansacResult or None
     log10_nfa : float
         log10 of the a-contrario number of false alarms of the consensus
-        (:class:`camgeo.robust.RansacResult`); success needs it <= 0.
+        (:class:`camgeo.robust.RansacResult`); success needs it <= -2
+        (NFA <= 0.01).
     confidence : float
         The probability that the search drew an all-inlier sample.
     """
@@ -237,7 +241,8 @@ class EssentialResult:
         cameras (unit-norm translations). Empty otherwise.
     log10_nfa : float
         log10 of the a-contrario number of false alarms of the consensus
-        (:class:`camgeo.robust.RansacResult`); success needs it <= 0.
+        (:class:`camgeo.robust.RansacResult`); success needs it <= -2
+        (NFA <= 0.01).
     confidence : float
         The probability that the search drew an all-inlier sample (the
         stopping rule read backwards); success needs the one asked for.
@@ -343,6 +348,9 @@ def find_fundamental_matrix(
     if refit is not None:
         fundamental = refit
         mask = estimator.squared_errors(fundamental[None])[0] < threshold_px**2
+    few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
+    if few:
+        return FundamentalResult(None, fail_mask, False, few, **honesty)
     errors = estimator.squared_errors(fundamental[None])[0]
     planar = _fundamental_is_planar(p1, p2, errors, threshold_px, rng) if valid else None
     if planar is not None or not valid:
@@ -392,6 +400,66 @@ def _fundamental_final(estimator, fundamental, mask, threshold_px):
         return None, False
     _, (old, new) = estimator.score(np.stack([fundamental, refit]), None, threshold_px**2)
     return (refit if new < old else None), True
+
+
+# Pairs closer than this many thresholds (in both images) to a pair counted before are repeats
+# of it: noisy copies of one point differ by about sqrt(2) sigma per coordinate, and the
+# threshold is about 2.5 sigma.
+_DISTINCT_RADIUS = 2.0
+
+
+def _distinct_count(p1, p2, radius) -> int:
+    """How many distinct pairs (N, 2) + (N, 2) there are, greedily: a pair within ``radius``
+    pixels (in both images) of a pair counted before it is a repeat.
+
+    Repeated measurements of one point (a duplicated match, a point tracked twice, each with
+    its own noise) add no constraint at the scale of the threshold: five distinct pairs
+    repeated four times leave E with up to ten exact solutions. Greedy rather than connected
+    components, so that dense matches do not chain into one cluster.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(p1)
+    pairs = cKDTree(np.concatenate([p1, p2], axis=1)).query_pairs(
+        radius, p=np.inf, output_type="ndarray"
+    )
+    if len(pairs) == 0:
+        return n
+    pairs = np.sort(pairs, axis=1)
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    kept = np.ones(n, dtype=bool)
+    for i, j in pairs.tolist():
+        if kept[i]:
+            kept[j] = False
+    return int(np.count_nonzero(kept))
+
+
+def _few_distinct(estimator, result, p1, p2, mask, threshold_px) -> str:
+    """The reason when the inliers ``mask`` are too few distinct pairs, else "".
+
+    Too few: fewer than a minimal sample and one more, or so few that chance explains them
+    once repeats are counted once (the NFA of :func:`camgeo.robust.ransac` on the distinct
+    counts: copies of one point inflate the inlier count without adding evidence).
+    """
+    radius = _DISTINCT_RADIUS * threshold_px
+    count = _distinct_count(p1[mask], p2[mask], radius)
+    needed = estimator.sample_size + 1
+    if count < needed:
+        return (
+            f"the {int(np.count_nonzero(mask))} inliers are {count} distinct pairs (the others "
+            f"repeat them within {radius:g} px): at least {needed} are needed"
+        )
+    if count == int(np.count_nonzero(mask)):
+        return ""
+    total = _distinct_count(p1, p2, radius)
+    p0 = min(max(float(estimator.chance_inlier_probability(threshold_px)), 0.0), 1.0)
+    log10_nfa = _log10_nfa(count, total, estimator.sample_size, p0, result.num_models)
+    if log10_nfa > ESTIMATOR_MAX_LOG10_NFA:
+        return (
+            f"the {int(np.count_nonzero(mask))} inliers are {count} distinct pairs of {total}, "
+            f"what chance gives (log10 NFA {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
+        )
+    return ""
 
 
 def _identical(p1, p2) -> bool:
@@ -461,6 +529,9 @@ def find_homography(
         return HomographyResult(None, np.zeros(n, dtype=bool), np.inf, False, result.reason,
                                 **honesty)  # fmt: skip
     h, mask = result.model, result.inlier_mask
+    few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
+    if few:
+        return HomographyResult(None, np.zeros(n, dtype=bool), np.inf, False, few, **honesty)
     errors = estimator.squared_errors(h[None])[0]
     rms = float(np.sqrt(np.mean(errors[mask])))
     return HomographyResult(h / h[2, 2] if abs(h[2, 2]) > 1e-12 else h, mask, rms, True,
@@ -563,6 +634,9 @@ def find_essential_matrix(
     if not result.success:
         return EssentialResult(None, None, fail_mask, False, result.reason, **honesty)
     essential, mask = _final_essential(estimator, result.model, result.inlier_mask, threshold_px)
+    few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
+    if few:
+        return EssentialResult(None, None, fail_mask, False, few, **honesty)
     selected = _essential_selection(estimator, essential, threshold_px, rng)
     if selected is not None and selected[0] == "pure rotation":
         return EssentialResult(None, None, fail_mask, False,
@@ -577,8 +651,15 @@ def find_essential_matrix(
     mask = mask.copy()
     mask[inliers] = pose.in_front
     if selected is not None:
-        return _planar_essential(estimator, selected, threshold_px, fail_mask, honesty,
-                                 (essential, cam2_from_cam1, mask))  # fmt: skip
+        planar = _planar_essential(estimator, selected, threshold_px, fail_mask, honesty,
+                                   (essential, cam2_from_cam1, mask))  # fmt: skip
+        few = planar.success and _few_distinct(
+            estimator, result, p1, p2, planar.inlier_mask, threshold_px
+        )
+        if few:
+            return EssentialResult(None, None, fail_mask, False, few, degeneracy="planar",
+                                   candidates=planar.candidates, **honesty)  # fmt: skip
+        return planar
     if pose.num_in_front <= EssentialEstimator.sample_size:
         return EssentialResult(None, None, fail_mask, False,
                                f"only {pose.num_in_front} inliers lie in front of both cameras",

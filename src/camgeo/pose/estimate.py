@@ -33,7 +33,7 @@ from camgeo.pose.refine import refine_camera_pose
 from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
 from camgeo.pose.solvers._common import plane_frame, shape_of
 from camgeo.robust import RansacResult, ransac
-from camgeo.robust.ransac import _log10_nfa
+from camgeo.robust.ransac import ESTIMATOR_MAX_LOG10_NFA, _log10_nfa
 
 __all__ = ["CameraPoseResult", "find_camera_pose", "METHODS"]
 
@@ -81,7 +81,7 @@ class CameraPoseResult:
         among those tested (the RANSAC hypotheses, or the one direct fit),
         that would explain as many correspondences were the pixels
         unrelated to the points (spread over their bounding box). ``success``
-        requires it <= 0 (NFA <= 1).
+        requires it <= -2 (NFA <= 0.01, ``ESTIMATOR_MAX_LOG10_NFA``).
     confidence : float
         The probability that the search drew an all-inlier sample
         (RANSAC's stopping rule read backwards); 1 for a direct fit of all
@@ -299,6 +299,7 @@ def find_camera_pose(
                 threshold_px,
                 confidence=confidence,
                 max_iterations=max_iterations,
+                max_log10_nfa=ESTIMATOR_MAX_LOG10_NFA,
                 rng=rng,
             )
             if not ransac_result.success:
@@ -382,10 +383,10 @@ def find_camera_pose(
             log10_nfa,
             conf,
         )
-    if not log10_nfa <= 0.0:
+    if not log10_nfa <= ESTIMATOR_MAX_LOG10_NFA:
         return failure(
             f"the {int(np.count_nonzero(inlier_mask))} inliers of {n} are what chance gives "
-            f"(log10 NFA = {log10_nfa:.3g} > 0)",
+            f"(log10 NFA = {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})",
             used,
             ransac_result,
             log10_nfa,

@@ -182,6 +182,9 @@ from camgeo.robust.sampling import draw_samples
 
 __all__ = ["Estimator", "RansacResult", "achieved_confidence", "ransac", "required_iterations"]
 
+#: The ``max_log10_nfa`` of camgeo's find_* estimators (NFA <= 0.01; see :func:`ransac`).
+ESTIMATOR_MAX_LOG10_NFA = -2.0
+
 # Batches: the first holds _FIRST_BATCH samples (before any model is known, the number
 # needed is unknown); later ones hold the samples still needed, between _MIN_BATCH and
 # _MAX_BATCH. Larger batches amortize the Python overhead of a batch (about 0.1 ms) but
@@ -254,7 +257,8 @@ class RansacResult:
         ``"max_iterations"``.
     success : bool
         A model was found, with at least ``min_inliers`` inliers, its
-        consensus is significant against chance (``log10_nfa <= 0``, where
+        consensus is significant against chance (``log10_nfa <= max_log10_nfa``,
+        0 by default, where
         the estimator gives the chance inlier probability) and the search
         reached its confidence (``confidence`` at least the one asked for,
         where ``require_confidence``).
@@ -369,6 +373,7 @@ def ransac(
     lo_threshold_factor: float = 1.0,
     lo_inner_samples: int = 0,
     require_confidence: bool = True,
+    max_log10_nfa: float = 0.0,
     rng: Any = None,
 ) -> RansacResult:
     """Find the model most data agree with, robustly to outliers (LO-MSAC).
@@ -414,6 +419,12 @@ def ransac(
         (at 90 % outliers, a 5-point search of 10,000 samples finds a
         partial or chance consensus). False reports it as a success anyway
         (an internal check that only needs some model).
+    max_log10_nfa : float
+        The most ``log10_nfa`` of a success (default 0: ORSA's NFA <= 1, at
+        most one false alarm expected). Lower is stricter: the find_*
+        estimators of camgeo use -2 (NFA <= 0.01), so that a small problem
+        whose consensus one in a hundred runs on noise would reach is refused
+        rather than guessed.
     rng : numpy.random.Generator, int or None
         The randomness; a seed reproduces the run.
 
@@ -543,7 +554,7 @@ def ransac(
 
     stop_reason = "confidence" if drawn >= needed and drawn >= min_iterations else "max_iterations"
     reason = _failure(estimator, best_model, best_count, best_raw_count, min_inliers, threshold,
-                      num_models, n, m)  # fmt: skip
+                      num_models, n, m, float(max_log10_nfa))  # fmt: skip
     log10_nfa = math.inf if best_model is None else math.nan
     if best_model is not None and p0 is not None:
         log10_nfa = _log10_nfa(best_raw_count, n, m, p0, num_models)
@@ -723,7 +734,9 @@ def _local_optimization(estimator, refine, model, score, mask, t2, options, rng,
     return model, score, mask, improved
 
 
-def _failure(estimator, model, count, raw_count, min_inliers, threshold, num_models, n, m) -> str:
+def _failure(
+    estimator, model, count, raw_count, min_inliers, threshold, num_models, n, m, max_log10_nfa
+) -> str:
     """Why the best model is not a success ("" when it is one).
 
     The test against chance counts ``raw_count``, the most inliers of a hypothesis as the
@@ -740,7 +753,7 @@ def _failure(estimator, model, count, raw_count, min_inliers, threshold, num_mod
     if chance is not None:
         p0 = min(max(float(chance(threshold)), 0.0), 1.0)
         log10_nfa = _log10_nfa(raw_count, n, m, p0, num_models)
-        if log10_nfa > 0.0:
+        if log10_nfa > max_log10_nfa:
             return (
                 f"the best hypothesis' {raw_count} inliers of {n} are what chance gives: "
                 f"{num_models} models tested with a chance inlier probability of {p0:.3g} "

@@ -270,8 +270,9 @@ class RansacResult:
         2012): the expected number of hypotheses, among the ``num_models``
         tested, that would have as many inliers as the best one (counted on
         the hypothesis as the solver returned it) if every data point were
-        an outlier spread over the image, ``num_models * P(Binomial(N - m,
-        p0) >= k - m)`` with ``p0`` the estimator's chance inlier
+        an outlier spread over the image, ``(N - m) * num_models *
+        P(Binomial(N - m, p0) >= k - m)`` (ORSA's factor ``N - m`` for the
+        count read off the data) with ``p0`` the estimator's chance inlier
         probability. At most 0 (NFA <= 1): chance does not explain the
         consensus; the lower, the more significant. NaN where the estimator
         gives no chance probability; ``inf`` without a model.
@@ -763,13 +764,22 @@ def _failure(
 
 
 def _log10_nfa(count: int, n: int, m: int, p0: float, num_models: int) -> float:
-    """log10 of the number of false alarms: models x P(Binomial(n - m, p0) >= count - m)."""
+    """log10 of the number of false alarms: ``(n - m) x models x P(Binomial(n - m, p0) >=
+    count - m)``.
+
+    The tests are the models tried, each at every count of inliers it could have been
+    reported with (ORSA's factor ``n - m``, Moisan & Stival 2004: the count is read
+    off the data, not fixed before): the union bound over them all makes ``NFA <= eps`` a
+    false alarm on pure noise with probability at most ``eps`` (without the factor, 7 of 100
+    chance-only problems of the robustness suite reached NFA <= 1).
+    """
     if p0 >= 1.0:
         return math.inf
     if p0 <= 0.0:
         return -math.inf
     log_tail = _log_binomial_tail(count - m, n - m, p0)
-    return math.log10(max(num_models, 1)) + log_tail / math.log(10.0)
+    tests = max(num_models, 1) * max(n - m, 1)
+    return math.log10(tests) + log_tail / math.log(10.0)
 
 
 def _log_binomial_tail(k: int, n: int, p: float) -> float:

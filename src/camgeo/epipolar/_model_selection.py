@@ -54,9 +54,16 @@ import math
 import numpy as np
 
 from camgeo.epipolar.estimators import HomographyEstimator
-from camgeo.robust.ransac import ransac
+from camgeo.robust.ransac import _log_binomial_tail, ransac
 
-__all__ = ["gric", "noise_sigma_sq", "homography_sampson_sq", "fit_homography", "fit_rotation"]
+__all__ = [
+    "gric",
+    "noise_sigma_sq",
+    "homography_sampson_sq",
+    "fit_homography",
+    "fit_rotation",
+    "off_model_evidence",
+]
 
 # The pairs whose GRIC is compared: within this many thresholds of the general model.
 SUPPORT = 3.0
@@ -165,3 +172,38 @@ def fit_rotation(rays1, rays2, t_angle):
         angle = np.linalg.norm(np.cross(rays1 @ rotation.T, rays2), axis=1)
         use = np.flatnonzero(angle < SUPPORT * t_angle)
     return rotation
+
+
+# Off-model evidence: an inlier of E or F farther than OFF_MODEL thresholds from the homography
+# (or the rotation) is off the plane (or shows parallax): noise puts a point of the plane there
+# with probability exp(-OFF_MODEL^2 t^2 / (2 sigma^2)), below 1e-5 for t >= 2.5 sigma. Such
+# points must be more than chance explains (an outlier falls within the threshold of E or F
+# with the estimator's chance probability) at this level for E or F to stand.
+OFF_MODEL = 2.0
+OFF_MODEL_SIGMA = 5.0
+_OFF_MODEL_LOG10_NFA = -2.0
+
+
+def off_model_evidence(errors_general_sq, errors_low_sq, threshold_px, sigma_sq, p0, num_tests):
+    """Whether inliers of the general model (E or F) far from the lower one prove it needed.
+
+    ``errors_general_sq``, ``errors_low_sq`` (n,): squared Sampson distances of every pair to
+    both models. Counts the inliers of the general model farther than ``OFF_MODEL``
+    thresholds and ``OFF_MODEL_SIGMA`` noise levels (``sigma_sq``, for a threshold below the
+    noise) from the lower one, and tests them against chance: ``num_tests`` times the
+    probability that as many of the pairs far from the lower model fall within the threshold
+    of the general one by chance (``p0`` each). GRIC weighs every pair alike, so a dominant
+    plane with a few dozen points off it reads as planar; these points decide it is not (the
+    sign of parallax that COLMAP's and ORB-SLAM's initializers look for).
+    """
+    t2 = threshold_px * threshold_px
+    far = errors_low_sq > max(OFF_MODEL * OFF_MODEL * t2, OFF_MODEL_SIGMA**2 * sigma_sq)
+    count = int(np.count_nonzero(far & (errors_general_sq < t2)))
+    candidates = int(np.count_nonzero(far))
+    if count < 2:
+        return False
+    p0 = min(max(float(p0), 1e-300), 1.0)
+    log10_nfa = math.log10(max(num_tests, 1)) + _log_binomial_tail(
+        count, candidates, p0
+    ) / math.log(10.0)
+    return log10_nfa <= _OFF_MODEL_LOG10_NFA

@@ -230,22 +230,21 @@ class EssentialResult:
         is not determined). ``"planar"``: a homography explains the inliers
         as well as E, and the relative pose comes from its decomposition,
         which has a two-fold ambiguity: both candidates are in
-        ``candidates``; ``success`` is True only when cheirality leaves one
-        (the other puts fewer than half as many points in front), and False
-        with the reason when both remain.
+        ``candidates``; ``success`` is True only when points off the plane
+        decide between them (a sign test on the pairs one explains and the
+        other does not, or cheirality leaves one), and False with the
+        reason when both remain.
     ransac : RansacResult or None
     candidates : tuple of (Pose, float)
-        For ``degeneracy="planar"``: the physically valid decompositions of
-        the homography, ``(cam2_from_cam1, score)`` pairs best first, the
-        score the fraction of the near pairs triangulated in front of both
-        cameras (unit-norm translations). Empty otherwise.
-    log10_nfa : float
-        log10 of the a-contrario number of false alarms of the consensus
-        (:class:`camgeo.robust.RansacResult`); success needs it <= -2
-        (NFA <= 0.01).
-    confidence : float
-        The probability that the search drew an all-inlier sample (the
-        stopping rule read backwards); success needs the one asked for.
+        For ``degeneracy="planar"``: the two best physically valid
+        decompositions of the homography, ``(cam2_from_cam1, score)`` pairs
+        best first (unit-norm translations), the score the number of pairs
+        each one's essential matrix explains (within the threshold, in front
+        of both cameras) over the best one's. Empty otherwise.
+    log10_nfa, confidence : float
+        As in :class:`FundamentalResult`: the a-contrario significance of
+        the consensus (success needs NFA <= 0.01) and the probability that
+        an all-inlier sample was drawn (success needs the one asked for).
     """
 
     essential: np.ndarray | None
@@ -352,7 +351,10 @@ def find_fundamental_matrix(
     if few:
         return FundamentalResult(None, fail_mask, False, few, **honesty)
     errors = estimator.squared_errors(fundamental[None])[0]
-    planar = _fundamental_is_planar(p1, p2, errors, threshold_px, rng) if valid else None
+    planar = None
+    if valid:
+        p0 = estimator.chance_inlier_probability(threshold_px)
+        planar = _fundamental_is_planar(p1, p2, errors, threshold_px, rng, p0, result.num_models)
     if planar is not None or not valid:
         detail = "the inliers are degenerate for the 8-point fit" if planar is None else planar
         return FundamentalResult(
@@ -367,12 +369,13 @@ def find_fundamental_matrix(
     return FundamentalResult(fundamental, mask, True, **honesty)
 
 
-def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng):
+def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng, p0, num_tests):
     """The reason when a homography explains the pairs near F as well as F does (GRIC), or None.
 
     The homography is fitted robustly to all pairs, not only to F's inliers: on a planar scene
     the 7-point search can stop at an F that explains part of the plane, which the homography
-    explains whole. Both models are compared on the pairs near either.
+    explains whole. Both models are compared on the pairs near either; F stands when its
+    inliers off the plane are more than chance explains (``off_model_evidence``).
     """
     bound_sq = (selection.SUPPORT * threshold_px) ** 2
     h = selection.fit_homography(p1, p2, threshold_px, rng)
@@ -381,9 +384,11 @@ def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng):
     errors_h = selection.homography_sampson_sq(h, p1, p2)
     near = np.flatnonzero((errors_f < bound_sq) | (errors_h < bound_sq))
     sigma_sq = selection.noise_sigma_sq(errors_f[errors_f < bound_sq], bound_sq)
-    gric_f = selection.gric(errors_f[near], sigma_sq, 3, 7)
-    gric_h = selection.gric(errors_h[near], sigma_sq, 2, 8)
+    gric_f = selection.gric(errors_f[near], sigma_sq, 3, 7, selection.LAMBDA1_ROTATION)
+    gric_h = selection.gric(errors_h[near], sigma_sq, 2, 8, selection.LAMBDA1_ROTATION)
     if gric_h > gric_f:
+        return None
+    if selection.off_model_evidence(errors_f, errors_h, threshold_px, sigma_sq, p0, num_tests):
         return None
     return (
         f"a homography explains the {len(near)} pairs near F or near it as well as F does "
@@ -637,7 +642,7 @@ def find_essential_matrix(
     few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
     if few:
         return EssentialResult(None, None, fail_mask, False, few, **honesty)
-    selected = _essential_selection(estimator, essential, threshold_px, rng)
+    selected = _essential_selection(estimator, essential, threshold_px, rng, result.num_models)
     if selected is not None and selected[0] == "pure rotation":
         return EssentialResult(None, None, fail_mask, False,
                                f"zero baseline (pure rotation): {selected[1]}, so the translation "
@@ -673,7 +678,7 @@ def _pseudo_pixels(rays, focal):
     return focal * rays[:, :2] / z[:, None]
 
 
-def _essential_selection(estimator, essential, threshold_px, rng):
+def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
     """GRIC among E, a rotation and a homography on the pairs near E or near the homography.
 
     Returns None when E wins, ``("pure rotation", detail)`` or ``("planar", detail, h, near)``
@@ -701,7 +706,8 @@ def _essential_selection(estimator, essential, threshold_px, rng):
     rotation = selection.fit_rotation(rays1[front][near_h], rays2[front][near_h],
                                       threshold_px / focal)  # fmt: skip
     k, k_inv = np.diag([focal, focal, 1.0]), np.diag([1.0 / focal, 1.0 / focal, 1.0])
-    errors_r = selection.homography_sampson_sq(k @ rotation @ k_inv, q1[close], q2[close])
+    errors_r_all = selection.homography_sampson_sq(k @ rotation @ k_inv, q1, q2)
+    errors_r = errors_r_all[close]
     sigma_sq = selection.noise_sigma_sq(errors_e[errors_e < bound_sq], bound_sq)
     grics = {
         "": selection.gric(errors_e[close], sigma_sq, 3, 5, selection.LAMBDA1_ROTATION),
@@ -710,6 +716,12 @@ def _essential_selection(estimator, essential, threshold_px, rng):
     }
     winner = min(grics, key=grics.get)
     if winner == "":
+        return None
+    # Parallax: inliers of E far from the homography (and from the rotation) that chance does
+    # not explain mean E is determined, whatever GRIC says of the dominant plane.
+    p0 = estimator.chance_inlier_probability(threshold_px)
+    low = errors_r_all if winner == "pure rotation" else np.minimum(errors_h, errors_r_all)
+    if selection.off_model_evidence(errors_e, low, threshold_px, sigma_sq, p0, num_tests):
         return None
     detail = (
         f"a {'rotation' if winner == 'pure rotation' else 'homography'} explains the "

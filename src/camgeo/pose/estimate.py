@@ -32,8 +32,7 @@ from camgeo.pose.ransac import AbsolutePoseEstimator
 from camgeo.pose.refine import refine_camera_pose
 from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
 from camgeo.pose.solvers._common import plane_frame, shape_of
-from camgeo.robust import RansacResult, ransac
-from camgeo.robust.ransac import ESTIMATOR_MAX_LOG10_NFA, _log10_nfa
+from camgeo.robust.ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
 
 __all__ = ["CameraPoseResult", "find_camera_pose", "METHODS"]
 

@@ -351,5 +351,6 @@ BENCHMARKS = [_bench(e) for e in ESTIMATORS]
 if __name__ == "__main__":
     num = int(sys.argv[sys.argv.index("--num") + 1]) if "--num" in sys.argv else 2000
     only = [e for e in ESTIMATORS if f"--{e}" in sys.argv] or list(ESTIMATORS)
-    counts, times = run_suite(num, only)
-    print(format_table(counts, times))
+    for estimator in only:  # one table per estimator as it finishes (a full run is long)
+        counts, times = run_suite(num, (estimator,))
+        print(format_table(counts, times), "\n", flush=True)

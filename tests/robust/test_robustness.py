@@ -176,7 +176,7 @@ def test_random_problems_no_gross_error_marked_success(suite_failures):
 @pytest.mark.xfail(
     reason="open: 2 of 200 (E and F at 1.4-1.6 px noise, 10-30 % outliers) land 1.2 and 2.4 "
     "degrees off where the same estimator on the true inliers lands 0.16 and 0.43 (the 5x rule)",
-    strict=False,
+    strict=True,
 )
 def test_random_problems_within_five_times_the_noise_level_error(suite_failures):
     """Issue 14 suite: no success over 5x the noise-level error and over 1 degree."""

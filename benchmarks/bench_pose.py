@@ -28,7 +28,7 @@ from _harness import Row, median_time
 
 from camgeo import Pose, create_camera
 from camgeo.pose import AbsolutePoseEstimator, epnp, find_camera_pose, ippe, p3p
-from camgeo.pose.solvers.p3p import p3p_kernel
+from camgeo.pose.solvers._p3p import p3p_kernel
 from camgeo.robust import ransac
 from camgeo.testing import make_scene, random_pose
 

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 import pytest
 
+import camgeo.epipolar.solvers._relpose_5pt as relpose_module
 from camgeo import _compiled
 from camgeo.epipolar import find_essential_matrix, find_fundamental_matrix, find_homography
 from camgeo.epipolar.estimators import (
@@ -16,10 +15,9 @@ from camgeo.epipolar.estimators import (
     fundamental_refit,
     homography_normal_dlt,
 )
-from camgeo.epipolar.solvers.fundamental_7pt import _solve as solve_7pt_reference
+from camgeo.epipolar.solvers._fundamental_7pt import _solve as solve_7pt_reference
 from camgeo.homogeneous import homography_dlt
 
-relpose_module = sys.modules["camgeo.epipolar.solvers.relpose_5pt"]
 kernels = _compiled.core("epipolar")
 MIX = np.ascontiguousarray(relpose_module._MIX)
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from camgeo.epipolar import essential_from_pose, fundamental_7pt, fundamental_8pt, relpose_5pt
-from camgeo.epipolar.solvers.fundamental_7pt import MAX_SOLUTIONS as MAX_7PT
-from camgeo.epipolar.solvers.relpose_5pt import MAX_SOLUTIONS as MAX_5PT
+from camgeo.epipolar.solvers._fundamental_7pt import MAX_SOLUTIONS as MAX_7PT
+from camgeo.epipolar.solvers._relpose_5pt import MAX_SOLUTIONS as MAX_5PT
 from camgeo.lie import Pose, so3
 
 

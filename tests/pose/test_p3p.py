@@ -13,7 +13,7 @@ import pytest
 import camgeo
 from camgeo import Pose
 from camgeo.pose import PoseSolutions, p3p
-from camgeo.pose.solvers.p3p import MAX_SOLUTIONS, p3p_kernel
+from camgeo.pose.solvers._p3p import MAX_SOLUTIONS, p3p_kernel
 from camgeo.testing import random_pose
 
 

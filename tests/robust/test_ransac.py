@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 import pytest
 
+import camgeo.robust._ransac as ransac_module
 from camgeo.robust import RansacResult, ransac, required_iterations
-
-ransac_module = sys.modules["camgeo.robust.ransac"]
 
 
 class LineEstimator:

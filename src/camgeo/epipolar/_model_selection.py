@@ -54,7 +54,7 @@ import math
 import numpy as np
 
 from camgeo.epipolar.estimators import HomographyEstimator
-from camgeo.robust.ransac import _log_binomial_tail, ransac
+from camgeo.robust._ransac import _log_binomial_tail, ransac
 
 __all__ = [
     "gric",

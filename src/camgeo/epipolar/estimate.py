@@ -35,7 +35,7 @@ from camgeo.epipolar.estimators import (
     refine_essential,
 )
 from camgeo.lie.se3 import Pose
-from camgeo.robust.ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
+from camgeo.robust._ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
 from camgeo.triangulation.two_view import triangulate_rays
 
 __all__ = [

@@ -29,15 +29,15 @@ import numpy as np
 
 from camgeo import _compiled
 from camgeo.epipolar.metrics import ray_sampson_squared
-from camgeo.epipolar.solvers.fundamental_7pt import _solve as _solve_7pt
-from camgeo.epipolar.solvers.fundamental_8pt import (
+from camgeo.epipolar.solvers._fundamental_7pt import _solve as _solve_7pt
+from camgeo.epipolar.solvers._fundamental_8pt import (
     DEGENERATE_RTOL,
     fundamental_8pt,
     hartley_normalization,
 )
-from camgeo.epipolar.solvers.relpose_5pt import _MIX as MIX_5PT
-from camgeo.epipolar.solvers.relpose_5pt import MAX_SOLUTIONS as MAX_5PT_SOLUTIONS
-from camgeo.epipolar.solvers.relpose_5pt import _solve as _solve_5pt
+from camgeo.epipolar.solvers._relpose_5pt import _MIX as MIX_5PT
+from camgeo.epipolar.solvers._relpose_5pt import MAX_SOLUTIONS as MAX_5PT_SOLUTIONS
+from camgeo.epipolar.solvers._relpose_5pt import _solve as _solve_5pt
 from camgeo.homogeneous import homography_dlt
 
 __all__ = ["FundamentalEstimator", "EssentialEstimator", "HomographyEstimator", "essential_8pt"]

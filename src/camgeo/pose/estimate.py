@@ -38,7 +38,7 @@ from camgeo.pose.ransac import AbsolutePoseEstimator
 from camgeo.pose.refine import refine_camera_pose
 from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
 from camgeo.pose.solvers._common import plane_frame, shape_of
-from camgeo.robust.ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
+from camgeo.robust._ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
 
 __all__ = ["CameraPoseResult", "find_camera_pose", "METHODS"]
 

@@ -36,7 +36,7 @@ from camgeo.pose.solvers._common import (
     pose_features,
     tangent_bases,
 )
-from camgeo.pose.solvers.p3p import p3p_kernel
+from camgeo.pose.solvers._p3p import p3p_kernel
 
 __all__ = ["AbsolutePoseEstimator"]
 

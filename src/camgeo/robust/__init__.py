@@ -3,7 +3,7 @@ Lives here: the problem-independent loop (batched hypotheses, MSAC, early reject
 Not here: each problem's estimator, beside its solvers (``camgeo.pose``, ``camgeo.epipolar``).
 """
 
-from camgeo.robust.ransac import (
+from camgeo.robust._ransac import (
     Estimator,
     RansacResult,
     achieved_confidence,

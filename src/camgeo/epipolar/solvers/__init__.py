@@ -2,14 +2,15 @@
 Lives here: relpose_5pt (essential), fundamental_7pt, fundamental_8pt (normalized, rank 2).
 Not here: RANSAC (``camgeo.robust``) and the robust ``find_*`` functions (``epipolar/estimate.py``).
 
-Recipe to add a solver: write ``solvers/<name>.py`` opening with the equation, the paper and the
-preconditions; add its row to ``docs/solvers.md``; add it to ``tests/epipolar/test_solvers.py``.
+Recipe to add a solver: write ``solvers/_<name>.py`` (private, so that the function exported here
+does not hide the module) opening with the equation, the paper and the preconditions; export it
+here; add its row to ``docs/solvers.md``; add it to ``tests/epipolar/test_solvers.py``.
 The estimators' compiled twins (C++) live in ``cpp/epipolar/`` (one file each, bound in
 ``cpp/epipolar/bindings.cpp``); ``tests/epipolar/test_kernels.py`` holds them to these solvers.
 """
 
-from camgeo.epipolar.solvers.fundamental_7pt import fundamental_7pt
-from camgeo.epipolar.solvers.fundamental_8pt import fundamental_8pt
-from camgeo.epipolar.solvers.relpose_5pt import relpose_5pt
+from camgeo.epipolar.solvers._fundamental_7pt import fundamental_7pt
+from camgeo.epipolar.solvers._fundamental_8pt import fundamental_8pt
+from camgeo.epipolar.solvers._relpose_5pt import relpose_5pt
 
 __all__ = ["fundamental_7pt", "fundamental_8pt", "relpose_5pt"]

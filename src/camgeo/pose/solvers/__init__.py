@@ -4,8 +4,10 @@ Not here: the RANSAC estimator, refinement and ``find_camera_pose`` (``camgeo.po
 
 How to add a solver (the recipe, after PoseLib's ``solvers/``):
 
-1. Write ``pose/solvers/<name>.py``: open it with the equation it solves, the
-   paper and its preconditions, then the one public function. It takes
+1. Write ``pose/solvers/_<name>.py`` (private, so that the function exported
+   here does not hide the module: ``camgeo.pose.solvers._<name>`` stays
+   reachable): open it with the equation it solves, the paper and its
+   preconditions, then the one public function. It takes
    ``rays_cam`` and ``points_world`` (validated with
    ``_common.check_correspondences``, which raises "<name> needs exactly k
    correspondences; got m") and returns ``cam_from_world`` poses: a minimal
@@ -24,10 +26,10 @@ How to add a solver (the recipe, after PoseLib's ``solvers/``):
 """
 
 from camgeo.pose.solvers._common import PnPResult, PoseSolutions
-from camgeo.pose.solvers.dlt import dlt
-from camgeo.pose.solvers.epnp import epnp
-from camgeo.pose.solvers.ippe import ippe, ippe_square, square_corners
-from camgeo.pose.solvers.p3p import p3p
+from camgeo.pose.solvers._dlt import dlt
+from camgeo.pose.solvers._epnp import epnp
+from camgeo.pose.solvers._ippe import ippe, ippe_square, square_corners
+from camgeo.pose.solvers._p3p import p3p
 
 __all__ = [
     "PnPResult",

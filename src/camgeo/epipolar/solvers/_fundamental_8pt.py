@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from camgeo.epipolar.solvers.fundamental_7pt import epipolar_system
+from camgeo.epipolar.solvers._fundamental_7pt import epipolar_system
 
 __all__ = ["fundamental_8pt", "hartley_normalization"]
 

@@ -448,7 +448,7 @@ def ransac(
     Notes
     -----
     The algorithm and the choice of early rejection are described in the
-    module docstring (:mod:`camgeo.robust.ransac`).
+    module docstring (:mod:`camgeo.robust._ransac`).
     """
     if not isinstance(estimator, Estimator):
         raise TypeError(

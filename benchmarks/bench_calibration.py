@@ -1,7 +1,7 @@
 """Camera calibration: camgeo.calibration.calibrate_camera against OpenCV on the same corners.
 
 20 synthetic views of a 9 x 6 chessboard (54 corners each, 0.2 px of Gaussian
-noise, seeded) seen by a known camera (``camgeo.calibration.synthetic``):
+noise, seeded) seen by a known camera (``camgeo.testing.calibration_views``):
 
 - 5 coefficients (Brown-Conrady), ``cv2.calibrateCamera`` with ``flags=0``;
 - 8 coefficients (rational), ``cv2.calibrateCamera`` with ``CALIB_RATIONAL_MODEL``;
@@ -24,8 +24,8 @@ import numpy as np
 from _harness import Row, median_time
 
 from camgeo.calibration import calibrate_camera
-from camgeo.calibration.synthetic import default_fisheye, make_calibration_views
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel
+from camgeo.testing.calibration_views import default_fisheye, make_calibration_views
 from camgeo.testing.cameras import image_grid
 
 _SEED = 20240501

@@ -1,6 +1,6 @@
 """Levenberg-Marquardt: camgeo.optim against scipy.optimize.least_squares on the same residuals.
 
-Two problem shapes from ``camgeo.optim.synthetic`` (seeded, with ground truth):
+Two problem shapes from ``camgeo.testing.optim_problems`` (seeded, with ground truth):
 
 - calibration-shaped: one shared block of 9 intrinsics (fx, fy, cx, cy, k1, k2,
   p1, p2, k3) and 20 poses of 6, 20 views x 54 corners, 0.2 px noise. The work:
@@ -28,7 +28,8 @@ from __future__ import annotations
 from _harness import Row, median_time
 from scipy.optimize import least_squares
 
-from camgeo.optim import solve_least_squares, synthetic
+from camgeo.optim import solve_least_squares
+from camgeo.testing import optim_problems
 
 
 def _relative_excess(a: float, b: float) -> tuple[float, float]:
@@ -37,7 +38,7 @@ def _relative_excess(a: float, b: float) -> tuple[float, float]:
 
 
 def _rows(label, size, problem_camgeo, problem_scipy, references, quick, repeat):
-    flat = synthetic.scipy_functions(problem_scipy)
+    flat = optim_problems.scipy_functions(problem_scipy)
     ours = solve_least_squares(problem_camgeo)
     camgeo_s = median_time(lambda: solve_least_squares(problem_camgeo), quick=quick, repeat=repeat)
     rows = []
@@ -59,8 +60,8 @@ def _rows(label, size, problem_camgeo, problem_scipy, references, quick, repeat)
 def bench_calibration_shaped(quick: bool) -> list[Row]:
     """9 shared intrinsics + 20 poses, 20 x 54 corners: camgeo vs SciPy lm and trf."""
     views = 4 if quick else 20
-    rvec = synthetic.calibration_like(0, num_views=views, noise_px=0.2, poses="rvec")
-    se3 = synthetic.calibration_like(0, num_views=views, noise_px=0.2, poses="se3")
+    rvec = optim_problems.calibration_like(0, num_views=views, noise_px=0.2, poses="rvec")
+    se3 = optim_problems.calibration_like(0, num_views=views, noise_px=0.2, poses="se3")
     size = f"9 + {views}x6 params, {views}x54 corners"
     references = [
         ("scipy lm (dense J)", {"method": "lm"}),
@@ -80,7 +81,7 @@ def bench_bundle_adjustment_shaped(quick: bool) -> list[Row]:
     """200 poses + 2,000 points, 10,000 observations: camgeo ("auto": the Schur complement) vs
     SciPy trf (lsmr)."""
     cameras, points = (20, 200) if quick else (200, 2000)
-    sample = synthetic.bundle_adjustment_like(0, num_cameras=cameras, num_points=points)
+    sample = optim_problems.bundle_adjustment_like(0, num_cameras=cameras, num_points=points)
     size = f"{cameras}x6 + {points}x3 params, {points * 5:,} obs"
     references = [
         ("scipy trf (sparse J, lsmr)", {"method": "trf", "tr_solver": "lsmr", "x_scale": "jac"})

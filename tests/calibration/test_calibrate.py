@@ -7,11 +7,11 @@ import pytest
 
 from camgeo.calibration import FIX_GROUPS, Chessboard, calibrate_camera
 from camgeo.calibration.calibrate import _Corners, _project_unbounded, _rational_pole
-from camgeo.calibration.synthetic import default_pinhole, make_calibration_views
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel
 from camgeo.lie import Pose, so3
 from camgeo.optim import check_jacobians
 from camgeo.testing import assert_pose_close
+from camgeo.testing.calibration_views import default_pinhole, make_calibration_views
 from camgeo.testing.cameras import image_grid, random_fisheye_model, random_pinhole_model
 
 

@@ -222,7 +222,7 @@ def test_a_wrong_board_size_suggests_the_board_spec(tmp_path, monkeypatch, capsy
     that found an 8x6 grid in a 9x6 board would label them."""
     import camgeo.calibration as calibration
     from camgeo.calibration import Chessboard
-    from camgeo.calibration.synthetic import make_calibration_views
+    from camgeo.testing.calibration_views import make_calibration_views
 
     views = make_calibration_views(0, num_views=10, target=Chessboard((9, 6), 0.025), noise_px=0.2)
     wrong = Chessboard((8, 6), 0.025).points_target

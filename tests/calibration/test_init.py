@@ -9,10 +9,10 @@ import pytest
 
 from camgeo.calibration import Chessboard, initialize_fisheye, initialize_pinhole
 from camgeo.calibration.init import _points_cam, _radial_pinhole
-from camgeo.calibration.synthetic import default_fisheye, make_calibration_views
 from camgeo.camera import Camera, PinholeModel
 from camgeo.lie import Pose, so3
 from camgeo.testing import assert_pose_close
+from camgeo.testing.calibration_views import default_fisheye, make_calibration_views
 from camgeo.testing.data import data_path
 
 TRUTH = (800.0, 810.0, 612.3, 371.8)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from camgeo.calibration.stereo import _problem, calibrate_stereo, stereo_rectify
-from camgeo.calibration.synthetic import default_pinhole, make_calibration_views
 from camgeo.camera import Camera, PinholeModel
 from camgeo.imaging.undistort import undistortion_maps
 from camgeo.lie import Pose
 from camgeo.optim import check_jacobians
+from camgeo.testing.calibration_views import default_pinhole, make_calibration_views
 
 # 99.9 % quantile of chi-square with 6 degrees of freedom.
 CHI2_6_999 = 22.458

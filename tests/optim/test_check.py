@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from camgeo.optim import ParameterBlock, Problem, ResidualGroup, check_jacobians, synthetic
+from camgeo.optim import ParameterBlock, Problem, ResidualGroup, check_jacobians
+from camgeo.testing import optim_problems
 
 
 def test_check_jacobians_passes_correct_jacobians_on_every_manifold():
     for sample in (
-        synthetic.calibration_like(0, num_views=4, poses="rvec"),
-        synthetic.calibration_like(0, num_views=4, poses="se3"),
-        synthetic.bundle_adjustment_like(0, num_cameras=5, num_points=20, poses="se3"),
+        optim_problems.calibration_like(0, num_views=4, poses="rvec"),
+        optim_problems.calibration_like(0, num_views=4, poses="se3"),
+        optim_problems.bundle_adjustment_like(0, num_cameras=5, num_points=20, poses="se3"),
     ):
         report = check_jacobians(sample.problem, max_blocks=3)
         assert report.ok, report
@@ -20,7 +21,7 @@ def test_check_jacobians_passes_correct_jacobians_on_every_manifold():
 
 
 def test_check_jacobians_catches_a_wrong_derivative():
-    sample = synthetic.calibration_like(0, num_views=3)
+    sample = optim_problems.calibration_like(0, num_views=3)
     group = sample.problem.groups[0]
 
     def wrong(intrinsics, poses):
@@ -56,7 +57,7 @@ def test_check_jacobians_catches_wrong_indices():
 
 
 def test_check_jacobians_options_and_errors():
-    sample = synthetic.curve_fit(0)
+    sample = optim_problems.curve_fit(0)
     assert check_jacobians(sample.problem, {"coeffs": [2.0, 1.0, 0.3]}, groups=["samples"]).ok
     with pytest.raises(ValueError, match="groups must name groups"):
         check_jacobians(sample.problem, groups=["nope"])

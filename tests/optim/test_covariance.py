@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares, synthetic
+from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
 from camgeo.optim import lm as lm_module
+from camgeo.testing import optim_problems
 
 
 def linear_problem(rng, fixed=False):
@@ -49,7 +50,7 @@ def test_covariance_fixed_coordinates_are_zero_and_the_rest_conditional(rng):
 
 
 def test_covariance_reports_the_gauge_freedoms_of_a_bundle_adjustment():
-    free = synthetic.bundle_adjustment_like(1, num_cameras=5, num_points=30, fix_gauge=False)
+    free = optim_problems.bundle_adjustment_like(1, num_cameras=5, num_points=30, fix_gauge=False)
     result = solve_least_squares(free.problem)
     covariance = result.covariance({"cameras": [1, 2]})
     assert covariance.success
@@ -58,7 +59,7 @@ def test_covariance_reports_the_gauge_freedoms_of_a_bundle_adjustment():
     assert covariance.null_space.shape == (12, 7)
     assert "7 gauge freedoms" in covariance.reason and "7" in repr(covariance)
     assert covariance.block("cameras", 2).shape == (6, 6)
-    fixed = synthetic.bundle_adjustment_like(1, num_cameras=5, num_points=30, fix_gauge=True)
+    fixed = optim_problems.bundle_adjustment_like(1, num_cameras=5, num_points=30, fix_gauge=True)
     fixed_covariance = solve_least_squares(fixed.problem).covariance({"cameras": [1, 2]})
     assert fixed_covariance.num_gauge_freedoms == 0
     assert fixed_covariance.rank == fixed_covariance.dimension
@@ -67,7 +68,7 @@ def test_covariance_reports_the_gauge_freedoms_of_a_bundle_adjustment():
 
 
 def test_covariance_sparse_path_agrees_with_the_dense_one(monkeypatch):
-    sample = synthetic.bundle_adjustment_like(2, num_cameras=5, num_points=30)
+    sample = optim_problems.bundle_adjustment_like(2, num_cameras=5, num_points=30)
     result = solve_least_squares(sample.problem)
     dense = result.covariance({"cameras": [2], "points": [0, 7]})
     monkeypatch.setattr(lm_module, "DENSE_COVARIANCE_LIMIT", 10)
@@ -80,7 +81,7 @@ def test_covariance_predicts_the_spread_of_repeated_fits():
     sigma = 0.05
     estimates, predicted = [], None
     for seed in range(150):
-        sample = synthetic.curve_fit(seed, num_samples=40, noise=sigma)
+        sample = optim_problems.curve_fit(seed, num_samples=40, noise=sigma)
         result = solve_least_squares(sample.problem)
         assert result.success
         estimates.append(result.values["coeffs"])

@@ -18,9 +18,9 @@ from camgeo.optim import (
     solve_dense,
     solve_least_squares,
     solve_sparse,
-    synthetic,
 )
 from camgeo.optim.lm import _Compiled, _evaluate, _whiten_all
+from camgeo.testing import optim_problems
 
 
 def equations_at_start(problem: Problem, damping: float = 1e-3) -> NormalEquations:
@@ -36,12 +36,12 @@ def equations_at_start(problem: Problem, damping: float = 1e-3) -> NormalEquatio
 
 def explicit(problem: Problem):
     """J (m, n_free) and r (m,) from SciPy's flat view of the problem (Euclidean blocks)."""
-    flat = synthetic.scipy_functions(problem)
+    flat = optim_problems.scipy_functions(problem)
     return flat.jac(flat.x0).toarray(), flat.fun(flat.x0)
 
 
 def small_bundle(**kwargs):
-    return synthetic.bundle_adjustment_like(
+    return optim_problems.bundle_adjustment_like(
         0, num_cameras=6, num_points=40, views_per_point=3, **kwargs
     )
 
@@ -88,7 +88,7 @@ def test_normal_equations_dense_sparse_blocks_and_matvec_agree(rng):
 
 
 def test_solvers_give_the_same_step():
-    for sample in (small_bundle(), synthetic.calibration_like(0, num_views=5, noise_px=0.3)):
+    for sample in (small_bundle(), optim_problems.calibration_like(0, num_views=5, noise_px=0.3)):
         equations = equations_at_start(sample.problem)
         expected = np.linalg.solve(equations.dense(), -equations.gradient)
         np.testing.assert_allclose(solve_dense(equations), expected, rtol=1e-9, atol=1e-12)
@@ -141,7 +141,7 @@ def test_a_schur_complement_solver_plugs_in():
 
 
 def test_a_failing_linear_solver_rejects_the_step_and_raises_the_damping():
-    sample = synthetic.curve_fit(0, noise=0.01)
+    sample = optim_problems.curve_fit(0, noise=0.01)
     calls = []
 
     def flaky(equations):
@@ -165,7 +165,7 @@ def test_a_failing_linear_solver_rejects_the_step_and_raises_the_damping():
 
 
 def test_a_linear_solver_returning_the_wrong_shape_raises():
-    sample = synthetic.curve_fit(0)
+    sample = optim_problems.curve_fit(0)
     with pytest.raises(ValueError, match=r"linear_solver must return a step of shape \(3,\)"):
         solve_least_squares(sample.problem, linear_solver=lambda equations: np.zeros(2))
 
@@ -201,7 +201,7 @@ def test_compiled_assembly_matches_the_numpy_reference(poses):
     from camgeo import _compiled
     from camgeo.optim import assembly
 
-    problem = synthetic.bundle_adjustment_like(
+    problem = optim_problems.bundle_adjustment_like(
         3, num_cameras=12, num_points=400, views_per_point=4, poses=poses, loss="cauchy"
     ).problem
     assert problem.groups[0].num_rows >= assembly.COMPILED_ROWS

@@ -17,9 +17,8 @@ from camgeo.optim import (
     Termination,
     check_jacobians,
     solve_least_squares,
-    synthetic,
 )
-from camgeo.testing import assert_pose_close, make_scene
+from camgeo.testing import assert_pose_close, make_scene, optim_problems
 
 
 def single_block_problem(function, start, **group):
@@ -109,7 +108,7 @@ def test_solve_least_squares_powell_singular_converges_despite_singular_jacobian
 
 
 def test_solve_least_squares_curve_fit_recovers_exact_parameters():
-    sample = synthetic.curve_fit(0)
+    sample = optim_problems.curve_fit(0)
     result = solve_least_squares(sample.problem)
     assert result.success, result.reason
     np.testing.assert_allclose(result.values["coeffs"], sample.truth["coeffs"], rtol=1e-10)
@@ -118,7 +117,7 @@ def test_solve_least_squares_curve_fit_recovers_exact_parameters():
 
 def test_solve_least_squares_curve_fit_with_noise_is_within_its_covariance(rng):
     sigma = 0.02
-    sample = synthetic.curve_fit(rng, num_samples=80, noise=sigma)
+    sample = optim_problems.curve_fit(rng, num_samples=80, noise=sigma)
     result = solve_least_squares(sample.problem)
     assert result.success, result.reason
     covariance = result.covariance("coeffs", residual_variance=sigma**2).matrix
@@ -131,7 +130,7 @@ def test_solve_least_squares_curve_fit_with_noise_is_within_its_covariance(rng):
 
 @pytest.mark.parametrize("poses", ["rvec", "se3"])
 def test_solve_least_squares_calibration_like_recovers_truth_without_noise(poses):
-    sample = synthetic.calibration_like(1, poses=poses)
+    sample = optim_problems.calibration_like(1, poses=poses)
     assert check_jacobians(sample.problem, max_blocks=3).ok
     result = solve_least_squares(sample.problem)
     assert result.success, result.reason
@@ -151,7 +150,7 @@ def test_solve_least_squares_calibration_like_recovers_truth_without_noise(poses
 
 def test_solve_least_squares_calibration_like_with_noise_is_within_its_covariance():
     sigma = 0.3
-    sample = synthetic.calibration_like(2, noise_px=sigma, poses="se3")
+    sample = optim_problems.calibration_like(2, noise_px=sigma, poses="se3")
     result = solve_least_squares(sample.problem)
     assert result.success, result.reason
     covariance = result.covariance("intrinsics", residual_variance=sigma**2)
@@ -227,7 +226,7 @@ def test_solve_least_squares_pose_refinement_with_noise_is_within_its_covariance
 
 
 def test_solve_least_squares_robust_losses_reject_outliers(rng):
-    sample = synthetic.curve_fit(rng, num_samples=100, noise=0.01, outlier_ratio=0.2)
+    sample = optim_problems.curve_fit(rng, num_samples=100, noise=0.01, outlier_ratio=0.2)
     truth = sample.truth["coeffs"]
     plain = solve_least_squares(sample.problem)
     assert np.max(np.abs(plain.values["coeffs"] - truth)) > 0.1
@@ -256,7 +255,7 @@ def test_solve_least_squares_pose_refinement_robust_to_outliers(rng):
 
 
 def test_solve_least_squares_weights_equal_scaled_residuals():
-    sample = synthetic.curve_fit(3, noise=0.1)
+    sample = optim_problems.curve_fit(3, noise=0.1)
     group = sample.problem.groups[0]
     weights = np.linspace(0.5, 2.0, 50)
 
@@ -278,7 +277,7 @@ def test_solve_least_squares_weights_equal_scaled_residuals():
 
 
 def test_solve_least_squares_fixed_entries_stay_bit_identical():
-    sample = synthetic.calibration_like(4, noise_px=0.2)
+    sample = optim_problems.calibration_like(4, noise_px=0.2)
     blocks = sample.problem.blocks
     start = np.array(blocks["intrinsics"].value)
     start[6] = -0.0  # a negative zero must stay a negative zero
@@ -303,7 +302,7 @@ def test_solve_least_squares_fixed_entries_stay_bit_identical():
 
 
 def test_solve_least_squares_fixed_pose_blocks_stay_bit_identical():
-    sample = synthetic.bundle_adjustment_like(5, num_cameras=8, num_points=60, poses="se3")
+    sample = optim_problems.bundle_adjustment_like(5, num_cameras=8, num_points=60, poses="se3")
     cameras = sample.problem.blocks["cameras"]
     result = solve_least_squares(sample.problem)
     assert result.success, result.reason
@@ -320,7 +319,7 @@ def test_solve_least_squares_fixed_pose_blocks_stay_bit_identical():
 
 
 def test_solve_least_squares_wholly_fixed_block_is_returned_untouched():
-    sample = synthetic.calibration_like(6, noise_px=0.2)
+    sample = optim_problems.calibration_like(6, noise_px=0.2)
     blocks = sample.problem.blocks
     intrinsics = ParameterBlock("intrinsics", sample.truth["intrinsics"], fixed=True)
     problem = Problem([intrinsics, blocks["poses"]], sample.problem.groups)

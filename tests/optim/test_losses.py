@@ -53,13 +53,13 @@ def test_make_loss():
 
 def test_a_custom_convex_loss_uses_the_triggs_correction():
     """A loss with rho'' > 0 goes through the corrected Jacobian and still converges."""
-    from camgeo.optim import synthetic
+    from camgeo.testing import optim_problems
 
     class Quartic(Loss):  # rho(s) = s + s^2 / 2: convex, rho'' = 1 > 0
         def evaluate(self, s):
             return s + 0.5 * s * s, 1.0 + s, np.ones_like(s)
 
-    sample = synthetic.curve_fit(0, noise=0.1, loss=Quartic())
+    sample = optim_problems.curve_fit(0, noise=0.1, loss=Quartic())
     from camgeo.optim import solve_least_squares
 
     result = solve_least_squares(sample.problem)

@@ -20,9 +20,9 @@ import pytest
 
 from camgeo.calibration import calibrate_camera
 from camgeo.calibration.calibrate import _project_unbounded
-from camgeo.calibration.synthetic import default_fisheye, make_calibration_views
 from camgeo.camera import Camera, KannalaBrandtModel, PinholeModel
 from camgeo.lie import Pose
+from camgeo.testing.calibration_views import default_fisheye, make_calibration_views
 from camgeo.testing.cameras import image_grid, random_fisheye_model
 from camgeo.testing.data import data_path
 

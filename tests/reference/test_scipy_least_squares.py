@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares, synthetic
+from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
+from camgeo.testing import optim_problems
 
 pytestmark = pytest.mark.reference
 
@@ -21,7 +22,7 @@ TIGHT = {"ftol": 1e-14, "xtol": 1e-14, "gtol": 1e-14}
 
 
 def scipy_cost(problem, method="trf", dense=False, **kwargs):
-    flat = synthetic.scipy_functions(problem)
+    flat = optim_problems.scipy_functions(problem)
     jac = (lambda x: flat.jac(x).toarray()) if dense or method == "lm" else flat.jac
     result = least_squares(flat.fun, flat.x0, jac=jac, method=method, **TIGHT, **kwargs)
     return result, flat
@@ -30,7 +31,7 @@ def scipy_cost(problem, method="trf", dense=False, **kwargs):
 @pytest.mark.parametrize("loss", ["linear", "huber", "soft_l1", "cauchy", "arctan"])
 @pytest.mark.parametrize("scale", [0.05, 0.5])
 def test_robust_curve_fit_matches_scipy(loss, scale):
-    sample = synthetic.curve_fit(7, num_samples=60, noise=0.02, outlier_ratio=0.15)
+    sample = optim_problems.curve_fit(7, num_samples=60, noise=0.02, outlier_ratio=0.15)
     plain = solve_least_squares(sample.problem).values["coeffs"]  # both start here
     function = sample.problem.groups[0].function
     problem = Problem(
@@ -48,7 +49,7 @@ def test_robust_curve_fit_matches_scipy(loss, scale):
 
 
 def test_weighted_curve_fit_matches_scipy():
-    sample = synthetic.curve_fit(8, noise=0.05)
+    sample = optim_problems.curve_fit(8, noise=0.05)
     weights = np.linspace(0.2, 3.0, 50)
     problem = Problem(
         [ParameterBlock("coeffs", [1.0, 1.0, 0.0])],
@@ -84,7 +85,7 @@ def test_classic_problems_match_scipy_lm(function, start):
 
 @pytest.mark.parametrize("method", ["lm", "trf"])
 def test_calibration_like_problem_matches_scipy(method):
-    sample = synthetic.calibration_like(9, num_views=8, noise_px=0.3)
+    sample = optim_problems.calibration_like(9, num_views=8, noise_px=0.3)
     ours = solve_least_squares(sample.problem)
     theirs, flat = scipy_cost(sample.problem, method=method, dense=True)
     assert ours.success, ours.reason
@@ -96,15 +97,15 @@ def test_calibration_like_problem_matches_scipy(method):
 
 def test_calibration_with_se3_poses_reaches_scipy_rvec_minimum():
     """Same residuals, poses updated on SE(3) here and as rotation vectors in SciPy."""
-    se3 = synthetic.calibration_like(10, num_views=8, noise_px=0.3, poses="se3")
-    rvec = synthetic.calibration_like(10, num_views=8, noise_px=0.3, poses="rvec")
+    se3 = optim_problems.calibration_like(10, num_views=8, noise_px=0.3, poses="se3")
+    rvec = optim_problems.calibration_like(10, num_views=8, noise_px=0.3, poses="rvec")
     ours = solve_least_squares(se3.problem)
     theirs, _ = scipy_cost(rvec.problem, method="lm")
     assert ours.final_cost == pytest.approx(theirs.cost, rel=1e-8)
 
 
 def test_bundle_adjustment_like_problem_matches_scipy():
-    sample = synthetic.bundle_adjustment_like(
+    sample = optim_problems.bundle_adjustment_like(
         11, num_cameras=8, num_points=80, views_per_point=4, noise_px=0.5
     )
     ours = solve_least_squares(sample.problem, linear_solver="sparse")

@@ -649,7 +649,7 @@ def calibrate_camera(
 
     Examples
     --------
-    >>> from camgeo.calibration.synthetic import make_calibration_views
+    >>> from camgeo.testing.calibration_views import make_calibration_views
     >>> views = make_calibration_views(0, num_views=10, noise_px=0.2)
     >>> result = calibrate_camera(views.points_target, views.pixels, views.image_size)
     >>> result.success, round(result.rms_px, 2)

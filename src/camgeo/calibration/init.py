@@ -392,7 +392,7 @@ def initialize_pinhole(
     --------
     Without noise or distortion the closed form is exact:
 
-    >>> from camgeo.calibration.synthetic import make_calibration_views
+    >>> from camgeo.testing.calibration_views import make_calibration_views
     >>> from camgeo.camera import Camera, PinholeModel
     >>> model = PinholeModel.from_intrinsics(800.0, 810.0, 639.5, 359.5)
     >>> views = make_calibration_views(0, num_views=4, camera=Camera(model, image_size=(1280, 720)))

@@ -19,6 +19,7 @@ from camgeo._validation import as_rng
 from camgeo.calibration.targets import CharucoBoard, Chessboard
 from camgeo.camera.camera import Camera
 from camgeo.camera.model import CameraModel
+from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
@@ -36,8 +37,6 @@ def default_pinhole() -> Camera:
 
 def default_fisheye() -> Camera:
     """A 1280 x 960 Kannala-Brandt lens that sees 190 degrees along its diagonal (fx = fy = 480)."""
-    from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
-
     model = KannalaBrandtModel.from_intrinsics(
         480.0, 480.0, 641.2, 478.7, (0.03, -0.01, 0.004, -0.001)
     )

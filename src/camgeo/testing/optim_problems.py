@@ -31,6 +31,7 @@ from camgeo._validation import as_rng, check_choice
 from camgeo.lie import Pose, so3
 from camgeo.optim.manifolds import Euclidean
 from camgeo.optim.problem import ParameterBlock, Problem, ResidualGroup, call_group
+from camgeo.testing.scenes import look_at, pinhole_intrinsics
 
 __all__ = [
     "SampleProblem",
@@ -371,8 +372,6 @@ def bundle_adjustment_like(
     ``fix_gauge`` the first camera is fixed and so is the x translation of
     the second's z translation (the scale), which removes the 7 gauge freedoms.
     """
-    from camgeo.testing import look_at, pinhole_intrinsics
-
     rng = as_rng(rng)
     check_choice("poses", poses, ("rvec", "se3"))
     points = rng.uniform(-1.0, 1.0, (num_points, 3))

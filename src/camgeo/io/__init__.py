@@ -2,23 +2,23 @@
 
 Not here: drawing (``viz/``) and the real-data locator (``testing/data.py``).
 File formats (OpenCV YAML, COLMAP, BAL, JSON) join here as modules, written through it.
-The sparse-model formats (``bal``, ``colmap_model``) are imported on first use, so that
-``from camgeo.io import atomic_write`` does not pull in ``camgeo.reconstruction``.
+Only ``atomic`` is imported eagerly; the formats (``calibration_files``, ``bal``,
+``colmap_model``) are imported on first use, so that ``from camgeo.io import atomic_write``
+does not pull in ``camgeo.camera``, ``camgeo.lie`` or ``camgeo.reconstruction``.
 """
 
 import importlib
 
 from camgeo.io.atomic import atomic_write, write_bytes_atomic, write_text_atomic
-from camgeo.io.calibration_files import (
-    CALIBRATION_SUFFIXES,
-    CalibrationFile,
-    load_camera,
-    save_camera,
-)
 
-# Name -> module, imported on first access (PEP 562): these modules sit above
-# camgeo.reconstruction, which lower layers must not import through camgeo.io.
+# Name -> module, imported on first access (PEP 562): the formats sit above the cameras
+# (calibration files) and camgeo.reconstruction (BAL, COLMAP), which the lower layers
+# that write files through camgeo.io must not load.
 _LAZY = {
+    "CALIBRATION_SUFFIXES": "camgeo.io.calibration_files",
+    "CalibrationFile": "camgeo.io.calibration_files",
+    "load_camera": "camgeo.io.calibration_files",
+    "save_camera": "camgeo.io.calibration_files",
     "read_bal": "camgeo.io.bal",
     "write_bal": "camgeo.io.bal",
     "read_colmap_model": "camgeo.io.colmap_model",
@@ -28,8 +28,14 @@ _LAZY = {
 
 def __getattr__(name: str):
     if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value  # later look-ups skip this function
+        return value
     raise AttributeError(f"module 'camgeo.io' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
 
 __all__ = [

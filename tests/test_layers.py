@@ -192,3 +192,37 @@ def test_a_low_layer_loads_only_what_it_needs(module, allowed):
     loaded = set(run_python(LOADED.format(module=module)).split())
     allowed = allowed | {"camgeo", "camgeo._backend"}
     assert loaded <= allowed, f"import {module} also loads {sorted(loaded - allowed)}"
+
+
+def function_level_imports(path: Path) -> list[ast.stmt]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    functions = [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef)]
+    found = {
+        node.lineno: node
+        for function in functions
+        for node in ast.walk(function)
+        if isinstance(node, ast.Import | ast.ImportFrom)
+    }
+    return [found[line] for line in sorted(found)]
+
+
+def says_why(lines: list[str], node: ast.stmt) -> bool:
+    """A comment on the import's lines, or just above the run of imports it belongs to."""
+    if any("#" in line for line in lines[node.lineno - 1 : node.end_lineno]):
+        return True
+    above = node.lineno - 2
+    while above >= 0 and lines[above].strip().startswith(("import ", "from ")):
+        above -= 1
+    return above >= 0 and lines[above].strip().startswith("#")
+
+
+def test_every_function_level_import_says_why():
+    """Issue 15: an import inside a function hides a cost or a cycle; the comment names it."""
+    silent = []
+    for path in MODULES.values():
+        lines = path.read_text().splitlines()
+        for node in function_level_imports(path):
+            if not says_why(lines, node):
+                rel = path.relative_to(ROOT)
+                silent.append(f"{rel}:{node.lineno}: {lines[node.lineno - 1].strip()}")
+    assert not silent, "function-level imports without a comment saying why:\n" + "\n".join(silent)

@@ -12,6 +12,8 @@ adjustment, the incremental driver), ``camgeo.testing`` (synthetic scenes),
 ``camgeo.io``, ``camgeo.viz``.
 """
 
+import importlib
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -68,8 +70,6 @@ _LAZY = {
 
 def __getattr__(name: str):
     if name in _LAZY:
-        import importlib
-
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value  # later look-ups skip this function
         return value

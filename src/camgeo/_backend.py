@@ -85,6 +85,7 @@ def convert(value: Any, xp, dtype, device=None):
         value = value.detach().cpu().numpy()
     if xp is numpy_xp:
         return np.asarray(value, dtype=dtype)
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
     import torch
 
     if isinstance(value, torch.Tensor):

@@ -47,6 +47,7 @@ class SingleThreadedBlas:
     def _libraries(cls):
         if cls._libs is None:
             cls._libs = []
+            # only the first call looks for the OpenBLAS libraries
             import ctypes
             import glob
             import os

@@ -38,6 +38,7 @@ def _extension() -> ModuleType:
     module = _state["module"]
     if module is None:
         try:
+            # the extension loads on first use: import camgeo loads no compiled code
             from camgeo import _core as module
         except ImportError as error:  # a source tree whose extension was never built
             raise ImportError(

@@ -18,6 +18,8 @@ from camgeo.calibration.detection import Detections, detect_corners
 from camgeo.calibration.targets import CharucoBoard
 from camgeo.camera import Camera, create_camera
 from camgeo.lie.se3 import Pose
+from camgeo.render import plane, render_scene
+from camgeo.testing.scenes import look_at
 
 __all__ = ["DemoCalibration", "DemoImages", "demo_board", "demo_images", "run_calibration_demo"]
 
@@ -73,8 +75,6 @@ class DemoImages:
 
 def _board_mesh(board: CharucoBoard):
     """The board as a textured plane and its pose ``target_from_plane`` (z = 0 the board)."""
-    from camgeo.render import plane
-
     target = board.render(pixels_per_square=40)
     texture = np.repeat(target.image[:, :, None], 3, axis=2)  # gray -> BGR
     width_px, height_px = target.image_size
@@ -106,9 +106,6 @@ def demo_images(num_views: int = 9, *, noise: float = 2.0, seed: int = 0) -> Dem
     -------
     DemoImages
     """
-    from camgeo.render import render_scene
-    from camgeo.testing.scenes import look_at
-
     if num_views < 3:
         raise ValueError(f"num_views must be >= 3; got {num_views}")
     rng = np.random.default_rng(seed)

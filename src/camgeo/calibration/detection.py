@@ -201,6 +201,7 @@ def _as_items(images: Any) -> list:
 
 
 def _gray(name: str, image: np.ndarray) -> np.ndarray:
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     if image.ndim == 3 and image.shape[2] not in (1, 3, 4):
@@ -229,6 +230,7 @@ def _gray(name: str, image: np.ndarray) -> np.ndarray:
 
 
 def _read(path: Any) -> tuple[np.ndarray | None, str]:
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     text = os.fspath(path)
@@ -243,6 +245,7 @@ def _read(path: Any) -> tuple[np.ndarray | None, str]:
 
 
 def _criteria():
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     return (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, _SUBPIX_ITERATIONS, _SUBPIX_EPS)
@@ -264,6 +267,7 @@ def _parity_score(gray: np.ndarray, grid: np.ndarray) -> float:
     ``(i, j)`` black where ``i + j`` is even). Each square is sampled by a
     patch a third of its size around the mean of its four corners.
     """
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     centres = (grid[:-1, :-1] + grid[1:, :-1] + grid[:-1, 1:] + grid[1:, 1:]) / 4
@@ -285,6 +289,7 @@ def _parity_score(gray: np.ndarray, grid: np.ndarray) -> float:
 
 
 def _chessboard(gray, board: Chessboard, detector: str, refine_window: int | None):
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     cols, rows = board.inner_corners
@@ -315,6 +320,7 @@ def _chessboard(gray, board: Chessboard, detector: str, refine_window: int | Non
 
 
 def _charuco(gray, board: CharucoBoard, detector, min_corners: int, refine_window: int | None):
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     corners, ids, marker_corners, marker_ids = detector.detectBoard(gray)
@@ -421,6 +427,7 @@ def detect_corners(
     >>> bool(np.abs(error).max() < 0.05)
     True
     """
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     if not isinstance(target, Chessboard | CharucoBoard):
@@ -452,6 +459,7 @@ def detect_corners(
     empty_points = np.zeros((0, 3))
     iterator: Iterable = enumerate(items)
     if progress:
+        # tqdm loads only when a progress bar is asked for
         from tqdm import tqdm
 
         iterator = tqdm(iterator, total=len(items), desc="detecting", unit="image")

@@ -21,6 +21,7 @@ import numpy as np
 
 from camgeo.calibration.calibrate import CalibrationResult
 from camgeo.calibration.detection import Detections
+from camgeo.viz import draw_points, save_figure
 
 __all__ = [
     "OUTLIER_FACTOR",
@@ -44,6 +45,7 @@ def outlier_views(result: CalibrationResult, names: list[str]) -> list[tuple[str
 
 
 def _image(item: Any) -> np.ndarray | None:
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     if isinstance(item, np.ndarray):
@@ -88,10 +90,9 @@ def calibration_report_figure(
     -------
     matplotlib.figure.Figure
     """
+    # matplotlib loads on first use: it costs a few hundred ms
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-
-    from camgeo.viz import draw_points
 
     found = list(detections.found)
     names = [view.name for view in found]
@@ -180,6 +181,7 @@ def calibration_report_figure(
 
 
 def _rectangle(*args, **kwargs):
+    # matplotlib loads on first use: it costs a few hundred ms
     from matplotlib.patches import Rectangle
 
     return Rectangle((args[0], args[1]), args[2], args[3], **kwargs)
@@ -198,8 +200,6 @@ def save_calibration_report(
 
     Returns the path written.
     """
-    from camgeo.viz import save_figure
-
     figure = calibration_report_figure(
         result, detections, images, title=title, max_images=max_images
     )

@@ -57,6 +57,7 @@ _MAX_RENDER_SIDE = 30000
 
 
 def _aruco():
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     return cv2.aruco
@@ -134,6 +135,7 @@ class TargetImage:
 
     def to_png(self) -> bytes:
         """The image as PNG bytes, with a ``pHYs`` chunk that records ``dpi``."""
+        # OpenCV loads on first use: it costs about 50 ms to import
         import cv2
 
         ok, encoded = cv2.imencode(".png", self.image)

@@ -24,6 +24,8 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+import camgeo
+
 __all__ = ["COMMANDS", "build_parser", "main", "version"]
 
 #: The subcommands, in the order ``camgeo --help`` lists them; each is ``camgeo.cli.<name>``.
@@ -34,13 +36,12 @@ PROG = "camgeo"
 
 def version() -> str:
     """camgeo's version: the installed distribution's, else the package's ``__version__``."""
+    # only --version reads the distribution's metadata (importlib.metadata costs ~20 ms)
     from importlib import metadata
 
     try:
         return metadata.version("camgeo")
     except metadata.PackageNotFoundError:
-        import camgeo
-
         return getattr(camgeo, "__version__", "unknown")
 
 

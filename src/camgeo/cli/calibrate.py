@@ -35,6 +35,7 @@ REPORT_NAME = "calibration_report.png"
 
 
 def _board(text: str):
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.calibration.board_spec import parse_board_spec
 
     try:
@@ -98,6 +99,7 @@ def _format_camera(camera) -> list[str]:
 
 
 def _summary(result, detections) -> list[str]:
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.calibration.report import OUTLIER_FACTOR, outlier_views
 
     names = [view.name for view in detections.found]
@@ -114,6 +116,7 @@ def _summary(result, detections) -> list[str]:
 
 
 def _write(args, result, detections, images) -> list[str]:
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.io.calibration_files import save_camera
 
     output = _output_folder(args.output)
@@ -127,6 +130,7 @@ def _write(args, result, detections, images) -> list[str]:
         )
     ]
     if not args.no_report:
+        # imported when the subcommand runs, so that camgeo --help loads none of it
         from camgeo.calibration.report import save_calibration_report
 
         written.append(save_calibration_report(output / REPORT_NAME, result, detections, images))
@@ -134,6 +138,7 @@ def _write(args, result, detections, images) -> list[str]:
 
 
 def _run_images(args) -> int:
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.calibration import calibrate_camera, detect_corners
 
     paths = [str(path) for path in args.images]
@@ -170,6 +175,7 @@ def _run_images(args) -> int:
 
 
 def _run_demo(args) -> int:
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.calibration.demo import run_calibration_demo
 
     demo = run_calibration_demo(progress=True)

@@ -56,6 +56,7 @@ def tracking_scene():
     ``cv2.solvePnP`` on a marker returns); the hand-eye calibration gives
     ``marker_cam_from_cam`` and the tool calibration ``marker_tool_from_tool_tip``.
     """
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.lie import Pose
 
     world_from_marker_cam = Pose.from_rvec_tvec(
@@ -85,8 +86,11 @@ def _project(K, points_cam):
 
 def run_demo(output: str | Path | None = None) -> DemoResult:
     """Run the four scenes (and draw the figure into ``output`` if given)."""
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     import cv2
 
+    # imported when the subcommand runs, so that camgeo --help loads none of it
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo import conventions
     from camgeo.frames import FrameGraph
     from camgeo.homogeneous import apply_homography, homography_dlt
@@ -197,9 +201,11 @@ def format_report(result: DemoResult, version: str) -> str:
 
 def _draw_frames(graph, path: Path) -> Path:
     """Draw every frame of ``graph`` as axes in the world, and the user's view of the tip."""
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    # imported when the subcommand runs, so that camgeo --help loads none of it
     from camgeo.io import atomic_write
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -277,6 +283,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """``camgeo demo``: print the report; 0 on success."""
+    # cli/__init__ imports this module: at the top this import would be circular
     from camgeo.cli import version
 
     print(format_report(run_demo(args.output), version()))

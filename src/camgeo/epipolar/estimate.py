@@ -422,7 +422,7 @@ def _distinct_count(p1, p2, radius) -> int:
     repeated four times leave E with up to ten exact solutions. Greedy rather than connected
     components, so that dense matches do not chain into one cluster.
     """
-    from scipy.spatial import cKDTree
+    from scipy.spatial import cKDTree  # loaded on first use: it costs a few hundred ms
 
     n = len(p1)
     pairs = cKDTree(np.concatenate([p1, p2], axis=1)).query_pairs(

@@ -430,6 +430,7 @@ def _grid_sample(image, pixels, valid, batch, padding, fill):
     is the ``"constant"`` padding with fill 0 and ``"border"`` the ``"edge"``
     padding (clamping the coordinates replicates the edge pixels).
     """
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
     import torch
 
     height_src, width_src = int(image.shape[-2]), int(image.shape[-1])
@@ -461,6 +462,7 @@ def _scatter_min(xp, size: int, index, values, initial):
         out = np.full(size, initial, dtype=values.dtype)
         np.minimum.at(out, index, values)
         return out
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
     import torch
 
     out = torch.full((size,), initial, dtype=values.dtype, device=values.device)

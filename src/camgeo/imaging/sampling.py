@@ -216,6 +216,7 @@ def check_options(interpolation, padding) -> None:
 def image_layout(xp, image) -> _Layout:
     """The image as rows of channels (see :class:`_Layout`)."""
     if _backend.is_torch(image):
+        # torch is optional (camgeo[torch]); a tensor argument means it is installed
         import torch
 
         batch = tuple(int(n) for n in image.shape[:-3])
@@ -269,6 +270,7 @@ def fill_as_image_value(layout: _Layout, fill: float) -> float:
         info = _iinfo(layout)
         return float(min(max(round(fill), info.min), info.max))  # round() is half to even
     if layout.is_torch:
+        # torch is optional (camgeo[torch]); a tensor argument means it is installed
         import torch
 
         return float(torch.tensor(fill, dtype=layout.dtype))
@@ -277,6 +279,7 @@ def fill_as_image_value(layout: _Layout, fill: float) -> float:
 
 def _iinfo(layout: _Layout):
     if layout.is_torch:
+        # torch is optional (camgeo[torch]); a tensor argument means it is installed
         import torch
 
         return torch.iinfo(layout.dtype)
@@ -451,6 +454,7 @@ def remap_applies(layout: _Layout, output_kind: str | None) -> bool:
 
 
 def _cv2():
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     return cv2

@@ -588,6 +588,7 @@ def apply_maps(
 
 def _torch_maps(xp, maps: UndistortionMaps, layout):
     """The maps' pixels and validity as tensors on the image's device."""
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
     import torch
 
     if maps.is_torch:
@@ -602,6 +603,7 @@ def _torch_maps(xp, maps: UndistortionMaps, layout):
 
 def _apply_remap(layout, image, maps, interpolation, padding, fill, output_kind):
     """cv2.remap with the float32 maps; invalid entries point outside, so constant gives fill."""
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     fill_value = _s.fill_as_image_value(layout, fill)

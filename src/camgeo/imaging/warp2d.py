@@ -324,6 +324,7 @@ def _warp_opencv(layout, image, src_from_dst, size, interpolation, padding, fill
     caller then builds the map. OpenCV computes each source coordinate in
     float64 and quantizes it to 1/32 px as cv2.remap does: the same tolerance.
     """
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     matrices = np.asarray(src_from_dst, dtype=np.float64)
@@ -361,6 +362,7 @@ def _scatter_add(xp, size, index, values):
             np.bincount(index, weights=values[:, c], minlength=size) for c in range(values.shape[1])
         ]
         return np.stack(columns, axis=-1).astype(values.dtype)
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
     import torch
 
     out = torch.zeros((size,) + tuple(values.shape[1:]), dtype=values.dtype, device=values.device)
@@ -373,6 +375,7 @@ def _scatter_min(xp, size, index, values, initial):
         out = np.full(size, initial, dtype=values.dtype)
         np.minimum.at(out, index, values)
         return out
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
     import torch
 
     out = torch.full((size,), initial, dtype=values.dtype, device=values.device)

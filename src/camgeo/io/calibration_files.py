@@ -289,6 +289,7 @@ def _is_identity(pose: Pose) -> bool:
 
 
 def _opencv_text(target, camera, rms_px, per_view, cams_from_target, extra) -> str:
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     name, K, dist = _opencv_parts(camera)
@@ -573,6 +574,7 @@ def _matrix_problem(rows, cols, data) -> str:
 
 
 def _read_opencv(label: str, text: str) -> CalibrationFile:
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     fields = _Fields(label)

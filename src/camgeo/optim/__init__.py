@@ -74,6 +74,7 @@ __all__ = [
 def __getattr__(name: str):
     # The Schur solver imports scipy.linalg and scipy.sparse: imported on first use.
     if name == "solve_schur":
+        # the Schur solver imports scipy.linalg and scipy.sparse: imported on first use
         from camgeo.optim.schur import solve_schur
 
         return solve_schur

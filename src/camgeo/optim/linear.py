@@ -383,6 +383,7 @@ def solve_sparse(equations: NormalEquations) -> np.ndarray:
 
 def _solve_schur(equations: NormalEquations) -> np.ndarray:
     """``camgeo.optim.schur.solve_schur``, imported on first use (it imports scipy.linalg)."""
+    # schur imports this module: at the top this import would be circular
     from camgeo.optim.schur import solve_schur
 
     return solve_schur(equations)

@@ -369,6 +369,7 @@ def _progress_printer(progress: Any, max_iterations: int):
     if callable(progress):
         return progress, None
     if progress == "tqdm":
+        # tqdm loads only when a progress bar is asked for
         from tqdm import tqdm
 
         bar = tqdm(total=max_iterations, desc="least squares", unit="it", leave=False)

@@ -52,6 +52,7 @@ import scipy.sparse
 
 from camgeo import _compiled
 from camgeo._blas import SingleThreadedBlas
+from camgeo.optim.linear import DENSE_LIMIT, solve_dense, solve_sparse
 
 __all__ = [
     "solve_schur",
@@ -491,8 +492,6 @@ def solve_schur(equations, *, eliminate: str | None = None) -> np.ndarray:
     """
     structure = _structure(equations.pattern, eliminate)
     if structure.eliminated is None:
-        from camgeo.optim.linear import DENSE_LIMIT, solve_dense, solve_sparse
-
         return (solve_dense if equations.size <= DENSE_LIMIT else solve_sparse)(equations)
     parts = _Parts(structure, equations)
     if structure.rest_size <= SCHUR_DENSE_LIMIT:

@@ -141,6 +141,7 @@ def refine_camera_pose(
     >>> refined.covariance.shape
     (6, 6)
     """
+    # the optimizer (and SciPy's sparse matrices) load only when a pose is refined
     from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
 
     model = getattr(camera, "model", camera)

@@ -71,6 +71,7 @@ class CorrespondenceResult:
 
 
 def _gray(name, image):
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     array = np.asarray(image)
@@ -90,6 +91,7 @@ def _gray(name, image):
 
 def _match(desc1, desc2, norm, ratio, mutual):
     """Indices (M, 2) and distances (M,) of ratio-test (and mutual) matches 1 -> 2."""
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     if desc1 is None or desc2 is None or len(desc1) < 2 or len(desc2) < 2:
@@ -170,6 +172,7 @@ def find_image_correspondences(
     >>> bool(result.num_tracks > 50 and (result.track_lengths() == 3).any())
     True
     """
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     images = list(images)

@@ -25,6 +25,7 @@ INSTALL_HINT = 'loading meshes needs trimesh: pip install "camgeo[mesh]" (or pip
 
 def _trimesh():
     try:
+        # trimesh is optional (camgeo[mesh])
         import trimesh
     except ImportError as error:
         raise ImportError(INSTALL_HINT) from error
@@ -162,6 +163,7 @@ def mesh_to_trimesh(mesh: Mesh) -> Any:
     elif source == "face":
         result.visual = trimesh.visual.ColorVisuals(result, face_colors=rgba(mesh.face_colors))
     elif source == "texture":
+        # Pillow (a matplotlib dependency) loads only to read a texture file
         from PIL import Image
 
         texture = mesh.texture

@@ -27,6 +27,7 @@ import numpy as np
 from camgeo import _backend
 from camgeo._validation import as_float_arrays, check_finite_pose, check_positive, shape_text
 from camgeo.lie.se3 import Pose
+from camgeo.render.textures import random_texture
 
 __all__ = [
     "DEFAULT_COLOR",
@@ -640,8 +641,6 @@ def textured_board(
     >>> board.texture.shape, board.texture.dtype.name
     ((48, 64, 3), 'uint8')
     """
-    from camgeo.render.textures import random_texture
-
     if texture is None:
         texture = random_texture(texture_size, rng=rng)
     return plane(width, height, texture=texture)

@@ -68,6 +68,7 @@ def random_texture(size: tuple[int, int] = (640, 480), *, rng: Any = None) -> np
     >>> texture.shape, bool((texture == random_texture((64, 48), rng=1)).all())
     ((48, 64, 3), True)
     """
+    # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
     width, height = _size("size", size)

@@ -215,6 +215,7 @@ def pycolmap_bundle_adjust(
     seconds : float
         Wall time of the solve alone (not of building the reconstruction).
     """
+    # pycolmap is optional, a test dependency only
     import pycolmap
 
     points_world = np.asarray(points_world, dtype=np.float64)

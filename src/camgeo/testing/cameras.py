@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from camgeo._validation import as_rng
+from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, PinholeModel
 
 __all__ = ["random_pinhole_model", "strong_rational_lens", "folding_lens", "image_grid"]
@@ -223,8 +224,6 @@ def random_fisheye_model(
     >>> model.param_names, size
     (('fx', 'fy', 'cx', 'cy', 'k1', 'k2', 'k3', 'k4'), (1280, 1024))
     """
-    from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
-
     rng = as_rng(rng)
     width, height = image_size
     border = image_grid(image_size, max(width, height) / 24)
@@ -261,8 +260,6 @@ def example_fisheye_lens():
     >>> bool(valid[0]), round(float(np.degrees(np.arccos(rays[0, 2]))), 1)
     (True, 124.1)
     """
-    from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
-
     model = KannalaBrandtModel.from_intrinsics(
         285.0, 285.3, 641.2, 509.7, (-0.013, 0.042, -0.039, 0.0072)
     )

@@ -128,6 +128,7 @@ def _rgb(point_colors: Any, num_points: int) -> Any:
 
 
 def _new_axes():
+    # matplotlib loads on first use: it costs a few hundred ms
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -211,6 +212,7 @@ def plot_cameras(
     >>> [len(c.get_segments()) for c in ax.collections if c.get_gid() == "camgeo-frustums"]
     [16]
     """
+    # matplotlib loads on first use: it costs a few hundred ms
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     cameras = as_camera_list("cameras", cameras)
@@ -329,6 +331,7 @@ def plot_reconstruction(reconstruction, *, ax: Any = None, labels: Any = None, *
     -------
     mpl_toolkits.mplot3d.Axes3D
     """
+    # reconstruction/__init__ loads the whole pipeline; only plot_reconstruction needs it
     from camgeo.reconstruction.model import Reconstruction
 
     if not isinstance(reconstruction, Reconstruction):

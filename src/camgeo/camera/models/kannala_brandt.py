@@ -451,6 +451,7 @@ class KannalaBrandtModel(CameraModel):
         xp = _backend.namespace(like)
         if xp is _backend.numpy_xp:
             return value.astype(np.int64)
+        # torch is optional (camgeo[torch]); a tensor argument means it is installed
         import torch
 
         return torch.as_tensor(value, dtype=torch.int64, device=like.device)

@@ -4,8 +4,11 @@ The table is read from the page itself (its numbered "Layers" list), so the page
 the code cannot drift apart: each backticked path there (``lie/``, ``io/atomic.py``)
 names the modules under it, the longest path wins, and every module of
 ``src/camgeo`` must fall under one. Imports are read with ``ast``, at the top of a
-module and inside functions alike (an import on first use still goes upward); an
-import under ``if TYPE_CHECKING:`` is left out, since it never runs.
+module and inside functions alike (an import on first use still goes upward), and an
+import counts the ``__init__`` of every package it runs; an import under
+``if TYPE_CHECKING:`` is left out, since it never runs. Beside it: what ``import
+camgeo.io.atomic`` and ``import camgeo.lie`` load, and that every function-level import
+says why in a comment (issue 15, "Layers that hold").
 """
 
 from __future__ import annotations

@@ -174,8 +174,9 @@ def test_random_problems_no_gross_error_marked_success(suite_failures):
 
 
 @pytest.mark.xfail(
-    reason="open: 2 of 200 (E and F at 1.4-1.6 px noise, 10-30 % outliers) land 1.2 and 2.4 "
-    "degrees off where the same estimator on the true inliers lands 0.16 and 0.43 (the 5x rule)",
+    reason="open: 1 of 200 (F, 35 inliers of 50 at 1.4 px noise) lands 2.35 degrees off where "
+    "the same estimator on the true inliers lands 0.43 (the 5x rule; the 8-point fit of 32 of "
+    "those inliers lands 3.4 off: the problem, not the search, is unstable)",
     strict=True,
 )
 def test_random_problems_within_five_times_the_noise_level_error(suite_failures):

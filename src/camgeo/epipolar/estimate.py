@@ -860,7 +860,20 @@ def _final_essential(estimator, essential, mask, threshold_px):
         errors = estimator.squared_errors(refit[None])[0]
         if np.count_nonzero(errors < t2) >= _FINAL_KEEP * count:
             best = (refit, errors < t2)
-    return best
+    # Then least squares on the inliers alone: the soft weights leave the pairs just beyond
+    # the threshold (outliers, mostly) a pull that a flat valley of the cost turns into degrees.
+    essential, mask = best
+    for _ in range(_FINAL_ROUNDS):
+        inliers = np.flatnonzero(mask)
+        refit = refine_essential(essential, estimator.rays1[inliers], estimator.rays2[inliers],
+                                 iterations=_FINAL_ITERATIONS)  # fmt: skip
+        if refit is None:
+            break
+        errors = estimator.squared_errors(refit[None])[0]
+        if np.count_nonzero(errors < t2) < _FINAL_KEEP * count:
+            break
+        essential, mask = refit, errors < t2
+    return essential, mask
 
 
 # Relative pose -------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ USAC_MAGSAC and RANSAC) and PoseLib. Each answer is one of:
 
 - ``correct``: success, and not grossly wrong; for a problem that has no
   answer (pure rotation for E and F, planar for F, chance-only, three
-  distinct points for PnP), an honest failure counts as correct;
+  distinct points or fewer than four true inliers for PnP), an honest failure counts as correct;
 - ``honest``: an honest failure (``success=False``) on a problem that has an
   answer;
 - ``wrong``: success with a grossly wrong answer, or success on a problem
@@ -86,7 +86,9 @@ def make_problem(estimator: str, seed: int, *, kind: str | None = None, ratio=No
         pixels = pixels + sigma * rng.standard_normal((n, 2))
         pixels[num_in:] = rng.uniform([0, 0], [640, 480], (num_out, 2))
         out.update(points=points, pixels=pixels, pose=cam_from_world, inliers=inliers)
-        out["answerable"] = kind not in ("duplicates", "chance")
+        # Three correspondences admit up to four exact poses: as for the two-view problems, a
+        # model needs one inlier beyond its minimal sample (P3P's 3) to be checked at all.
+        out["answerable"] = kind not in ("duplicates", "chance") and num_in > 3
         return out
     # Two views: camera 1 at the origin, points 4-8 units ahead.
     points = np.c_[rng.uniform(-2, 2, (n, 2)), rng.uniform(4, 8, n)]

@@ -10,10 +10,10 @@ import pytest
 
 from camgeo.lie import Pose, so3
 from camgeo.optim import (
-    SE3,
     ParameterBlock,
     Problem,
     ResidualGroup,
+    SE3Manifold,
     Termination,
     check_jacobians,
     solve_least_squares,
@@ -189,7 +189,7 @@ def pinhole_pose_problem(scene, start: Pose, side="left", loss=None, loss_scale=
             d_point[:, :, 3:] = -rotation @ so3.hat(points)
         return projected - pixels, [d_pixel @ d_point]
 
-    block = ParameterBlock("cam_from_world", start, manifold=SE3(side))
+    block = ParameterBlock("cam_from_world", start, manifold=SE3Manifold(side))
     group = ResidualGroup(
         "reprojection", reprojection, ["cam_from_world"], loss=loss, loss_scale=loss_scale
     )

@@ -7,12 +7,12 @@ import pytest
 
 from camgeo.lie import Pose
 from camgeo.optim import (
-    SE3,
-    SO3,
     Euclidean,
     ParameterBlock,
     Problem,
     ResidualGroup,
+    SE3Manifold,
+    SO3Manifold,
     solve_least_squares,
 )
 
@@ -72,9 +72,9 @@ def test_parameter_block_copies_its_value_and_accepts_torch():
 
 
 def test_parameter_block_manifolds_and_repr():
-    assert isinstance(ParameterBlock("p", Pose.identity()).manifold, SE3)
+    assert isinstance(ParameterBlock("p", Pose.identity()).manifold, SE3Manifold)
     assert ParameterBlock("p", Pose.identity((4,))).num_blocks == 4
-    rotations = ParameterBlock("r", np.broadcast_to(np.eye(3), (2, 3, 3)), manifold=SO3())
+    rotations = ParameterBlock("r", np.broadcast_to(np.eye(3), (2, 3, 3)), manifold=SO3Manifold())
     assert (rotations.num_blocks, rotations.tangent_dim) == (2, 3)
     assert "2 blocks of dim 3" in repr(rotations)
     assert "fixed" in repr(ParameterBlock("c", [1.0], fixed=True))
@@ -87,8 +87,8 @@ def test_parameter_block_manifolds_and_repr():
         ({"value": np.zeros((0, 2))}, ValueError, "x must have shape"),
         ({"value": [np.nan, 1.0]}, ValueError, "x must be finite"),
         ({"value": "abc"}, TypeError, "x must be a real-valued array"),
-        ({"value": np.zeros(3), "manifold": SO3()}, ValueError, r"\(\.\.\., 3, 3\)"),
-        ({"value": 2 * np.eye(3), "manifold": SO3()}, ValueError, "x"),
+        ({"value": np.zeros(3), "manifold": SO3Manifold()}, ValueError, r"\(\.\.\., 3, 3\)"),
+        ({"value": 2 * np.eye(3), "manifold": SO3Manifold()}, ValueError, "x"),
         ({"value": np.zeros(3), "manifold": "se3"}, TypeError, "manifold must be a Manifold"),
         ({"value": np.zeros((4, 3)), "fixed": np.ones(4, bool)}, ValueError, r"\(n, 1\)"),
         ({"value": np.zeros(3), "fixed": [1, 0, 0]}, TypeError, "boolean mask"),
@@ -101,10 +101,10 @@ def test_parameter_block_rejects_bad_input(kwargs, error, match):
 
 
 def test_pose_block_rejects_a_matrix():
-    from camgeo.optim import SE3
+    from camgeo.optim import SE3Manifold
 
     with pytest.raises(TypeError, match="x must be a Pose"):
-        ParameterBlock("x", np.eye(4), manifold=SE3())
+        ParameterBlock("x", np.eye(4), manifold=SE3Manifold())
     assert isinstance(ParameterBlock("y", np.zeros(2), manifold=Euclidean()).manifold, Euclidean)
 
 

@@ -71,7 +71,7 @@ from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, DISTORTION_NAMES, PinholeModel
 from camgeo.lie.se3 import Pose
-from camgeo.optim import SE3, ParameterBlock, Problem, ResidualGroup, solve_least_squares
+from camgeo.optim import ParameterBlock, Problem, ResidualGroup, SE3Manifold, solve_least_squares
 from camgeo.optim.lm import LeastSquaresResult
 
 __all__ = ["CalibrationResult", "calibrate_camera", "MODELS", "FIX_GROUPS"]
@@ -413,7 +413,7 @@ class _Corners:
                 ParameterBlock(
                     "cams_from_target",
                     self.centred(cams_from_target.with_frames(("cam", "target"))),
-                    manifold=SE3("right"),
+                    manifold=SE3Manifold("right"),
                 ),
             ],
             [

@@ -31,7 +31,7 @@ from camgeo.optim.losses import (
     TukeyLoss,
     make_loss,
 )
-from camgeo.optim.manifolds import SE3, SO3, Euclidean, Manifold
+from camgeo.optim.manifolds import Euclidean, Manifold, SE3Manifold, SO3Manifold
 from camgeo.optim.problem import Evaluation, ParameterBlock, Problem, ResidualGroup
 
 __all__ = [
@@ -56,8 +56,8 @@ __all__ = [
     "Pattern",
     "Problem",
     "ResidualGroup",
-    "SE3",
-    "SO3",
+    "SE3Manifold",
+    "SO3Manifold",
     "SoftL1Loss",
     "Termination",
     "TrivialLoss",
@@ -78,4 +78,8 @@ def __getattr__(name: str):
         from camgeo.optim.schur import solve_schur
 
         return solve_schur
+    if name in ("SO3", "SE3"):  # deprecated names: the manifolds module warns
+        from camgeo.optim import manifolds
+
+        return getattr(manifolds, name)
     raise AttributeError(f"module 'camgeo.optim' has no attribute {name!r}")

@@ -107,7 +107,7 @@ class LeastSquaresResult:
     ----------
     values : mapping of str to ndarray or Pose
         The optimized blocks by name, in the shapes given (a ``Pose`` for
-        SE3 blocks). Fixed blocks are the initial objects themselves.
+        SE3Manifold blocks). Fixed blocks are the initial objects themselves.
     success : bool
         True when a convergence test was met (``termination.converged``).
     termination : Termination

@@ -38,6 +38,7 @@ numbers themselves.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -46,7 +47,7 @@ from camgeo._backend import numpy_xp
 from camgeo._validation import as_float_arrays, check_choice, shape_text
 from camgeo.lie import Pose, so3
 
-__all__ = ["Manifold", "Euclidean", "SO3", "SE3"]
+__all__ = ["Manifold", "Euclidean", "SO3Manifold", "SE3Manifold"]
 
 
 class Manifold:
@@ -127,7 +128,7 @@ def _check_side(side: str) -> str:
     return check_choice("side", side, ("left", "right"))
 
 
-class SO3(Manifold):
+class SO3Manifold(Manifold):
     """Rotation matrices, one (3, 3) or n (n, 3, 3), updated by ``so3.exp`` of a 3-vector.
 
     Parameters
@@ -144,7 +145,7 @@ class SO3(Manifold):
         self.side = _check_side(side)
 
     def __repr__(self) -> str:
-        return f"SO3(side={self.side!r})"
+        return f"SO3Manifold(side={self.side!r})"
 
     def prepare(self, name: str, value: Any):
         _, (array,), _ = as_float_arrays({name: (value, "(..., 3, 3)")}, xp=numpy_xp)
@@ -177,7 +178,7 @@ class SO3(Manifold):
         return np.ones((self.flat(value).shape[0], 3))
 
 
-class SE3(Manifold):
+class SE3Manifold(Manifold):
     """Rigid motions as ``Pose`` (shape () or (n,)), updated by ``Pose.exp`` of a twist.
 
     Parameters
@@ -192,11 +193,13 @@ class SE3(Manifold):
         self.side = _check_side(side)
 
     def __repr__(self) -> str:
-        return f"SE3(side={self.side!r})"
+        return f"SE3Manifold(side={self.side!r})"
 
     def prepare(self, name: str, value: Any):
         if not isinstance(value, Pose):
-            raise TypeError(f"{name} must be a Pose for an SE3 block; got {type(value).__name__}")
+            raise TypeError(
+                f"{name} must be a Pose for an SE3Manifold block; got {type(value).__name__}"
+            )
         if len(value.shape) > 1 or value.shape == (0,):
             raise ValueError(
                 f"{name} must be a Pose of shape () or (n,); got shape {shape_text(value.shape)}"
@@ -247,5 +250,21 @@ class SE3(Manifold):
 
 
 def default_manifold(value: Any) -> Manifold:
-    """SE3 for a ``Pose``, Euclidean for anything else."""
-    return SE3() if isinstance(value, Pose) else Euclidean()
+    """SE3Manifold for a ``Pose``, Euclidean for anything else."""
+    return SE3Manifold() if isinstance(value, Pose) else Euclidean()
+
+
+# Deprecated names (the manifolds were called after the groups of camgeo.lie).
+_DEPRECATED = {"SO3": "SO3Manifold", "SE3": "SE3Manifold"}
+
+
+def __getattr__(name: str):
+    if name in _DEPRECATED:
+        new = _DEPRECATED[name]
+        warnings.warn(
+            f"camgeo.optim.{name} is deprecated; use camgeo.optim.{new}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return globals()[new]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

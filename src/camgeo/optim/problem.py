@@ -51,11 +51,11 @@ class ParameterBlock:
     value : array_like or Pose
         The initial value: for a Euclidean block a vector ``(d,)`` (one
         block) or ``(n, d)`` (n blocks, e.g. the 3D points of a
-        reconstruction); for ``SO3`` rotation matrices ``(3, 3)`` or
-        ``(n, 3, 3)``; for ``SE3`` a ``Pose`` of shape ``()`` or ``(n,)``.
+        reconstruction); for ``SO3Manifold`` rotation matrices ``(3, 3)`` or
+        ``(n, 3, 3)``; for ``SE3Manifold`` a ``Pose`` of shape ``()`` or ``(n,)``.
         Copied and converted to float64 NumPy (torch tensors included).
     manifold : Manifold, optional
-        The update rule (:mod:`camgeo.optim.manifolds`): ``SE3()`` for a
+        The update rule (:mod:`camgeo.optim.manifolds`): ``SE3Manifold()`` for a
         ``Pose``, ``Euclidean()`` otherwise.
     fixed : bool or array_like of bool
         Which tangent coordinates are held fixed: True for the whole

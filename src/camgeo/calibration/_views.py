@@ -101,9 +101,11 @@ def check_pixels_in_image(name: str, pixels: list[np.ndarray], size: tuple[int, 
     width, height = size
     for i, view in enumerate(pixels):
         outside = (
-            (view[:, 0] < -0.5) | (view[:, 0] > width - 0.5)
-            | (view[:, 1] < -0.5) | (view[:, 1] > height - 0.5)
-        )  # fmt: skip
+            (view[:, 0] < -0.5)
+            | (view[:, 0] > width - 0.5)
+            | (view[:, 1] < -0.5)
+            | (view[:, 1] > height - 0.5)
+        )
         if outside.any():
             k = int(np.argmax(outside))
             raise ValueError(

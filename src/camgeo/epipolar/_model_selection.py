@@ -143,8 +143,9 @@ def fit_homography(p1, p2, threshold_px, rng):
     if len(p1) < 5:
         return None
     estimator = HomographyEstimator(p1, p2)
-    result = ransac(estimator, SUPPORT * threshold_px, max_iterations=300, require_confidence=False,
-                    rng=rng)  # fmt: skip
+    result = ransac(
+        estimator, SUPPORT * threshold_px, max_iterations=300, require_confidence=False, rng=rng
+    )
     if result.model is None:
         return None
     h = result.model

@@ -531,16 +531,16 @@ def find_homography(
     result = ransac(estimator, threshold_px, rng=rng, **options)
     honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
-        return HomographyResult(None, np.zeros(n, dtype=bool), np.inf, False, result.reason,
-                                **honesty)  # fmt: skip
+        return HomographyResult(
+            None, np.zeros(n, dtype=bool), np.inf, False, result.reason, **honesty
+        )
     h, mask = result.model, result.inlier_mask
     few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
     if few:
         return HomographyResult(None, np.zeros(n, dtype=bool), np.inf, False, few, **honesty)
     errors = estimator.squared_errors(h[None])[0]
     rms = float(np.sqrt(np.mean(errors[mask])))
-    return HomographyResult(h / h[2, 2] if abs(h[2, 2]) > 1e-12 else h, mask, rms, True,
-                            **honesty)  # fmt: skip
+    return HomographyResult(h / h[2, 2] if abs(h[2, 2]) > 1e-12 else h, mask, rms, True, **honesty)
 
 
 # Essential -----------------------------------------------------------------------------------
@@ -625,9 +625,14 @@ def find_essential_matrix(
     n = len(p1)
     fail_mask = np.zeros(n, dtype=bool)
     if _identical(p1, p2):
-        return EssentialResult(None, None, fail_mask, False,
-                               "identical points in both views: zero baseline",
-                               degeneracy="pure rotation")  # fmt: skip
+        return EssentialResult(
+            None,
+            None,
+            fail_mask,
+            False,
+            "identical points in both views: zero baseline",
+            degeneracy="pure rotation",
+        )
     focal = 0.5 * (f1 + f2)
     extent = np.maximum(np.ptp(np.concatenate([p1, p2]), axis=0), 1.0)
     estimator = EssentialEstimator(
@@ -644,10 +649,15 @@ def find_essential_matrix(
         return EssentialResult(None, None, fail_mask, False, few, **honesty)
     selected = _essential_selection(estimator, essential, threshold_px, rng, result.num_models)
     if selected is not None and selected[0] == "pure rotation":
-        return EssentialResult(None, None, fail_mask, False,
-                               f"zero baseline (pure rotation): {selected[1]}, so the translation "
-                               "is not determined", degeneracy="pure rotation",
-                               **honesty)  # fmt: skip
+        return EssentialResult(
+            None,
+            None,
+            fail_mask,
+            False,
+            f"zero baseline (pure rotation): {selected[1]}, so the translation is not determined",
+            degeneracy="pure rotation",
+            **honesty,
+        )
     inliers = np.flatnonzero(mask)
     pose = _recover_from_rays(essential, estimator.rays1[inliers], estimator.rays2[inliers])
     if not pose.success:
@@ -656,19 +666,33 @@ def find_essential_matrix(
     mask = mask.copy()
     mask[inliers] = pose.in_front
     if selected is not None:
-        planar = _planar_essential(estimator, selected, threshold_px, fail_mask, honesty,
-                                   (essential, cam2_from_cam1, mask))  # fmt: skip
+        planar = _planar_essential(
+            estimator, selected, threshold_px, fail_mask, honesty, (essential, cam2_from_cam1, mask)
+        )
         few = planar.success and _few_distinct(
             estimator, result, p1, p2, planar.inlier_mask, threshold_px
         )
         if few:
-            return EssentialResult(None, None, fail_mask, False, few, degeneracy="planar",
-                                   candidates=planar.candidates, **honesty)  # fmt: skip
+            return EssentialResult(
+                None,
+                None,
+                fail_mask,
+                False,
+                few,
+                degeneracy="planar",
+                candidates=planar.candidates,
+                **honesty,
+            )
         return planar
     if pose.num_in_front <= EssentialEstimator.sample_size:
-        return EssentialResult(None, None, fail_mask, False,
-                               f"only {pose.num_in_front} inliers lie in front of both cameras",
-                               **honesty)  # fmt: skip
+        return EssentialResult(
+            None,
+            None,
+            fail_mask,
+            False,
+            f"only {pose.num_in_front} inliers lie in front of both cameras",
+            **honesty,
+        )
     return EssentialResult(essential, cam2_from_cam1, mask, True, **honesty)
 
 
@@ -703,8 +727,9 @@ def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
     if np.count_nonzero(close) < 8:
         return None
     near_h = errors_h < bound_sq
-    rotation = selection.fit_rotation(rays1[front][near_h], rays2[front][near_h],
-                                      threshold_px / focal)  # fmt: skip
+    rotation = selection.fit_rotation(
+        rays1[front][near_h], rays2[front][near_h], threshold_px / focal
+    )
     k, k_inv = np.diag([focal, focal, 1.0]), np.diag([1.0 / focal, 1.0 / focal, 1.0])
     errors_r_all = selection.homography_sampson_sq(k @ rotation @ k_inv, q1, q2)
     errors_r = errors_r_all[close]
@@ -767,10 +792,16 @@ def _planar_essential(estimator, selected, threshold_px, fail_mask, honesty, fou
         scored.append((pose, mask))
     scored.sort(key=lambda item: -int(np.count_nonzero(item[1])))
     if not scored:
-        return EssentialResult(None, None, fail_mask, False,
-                               f"a planar scene ({detail}) whose homography has no decomposition "
-                               "with points in front of both cameras", degeneracy="planar",
-                               **honesty)  # fmt: skip
+        return EssentialResult(
+            None,
+            None,
+            fail_mask,
+            False,
+            f"a planar scene ({detail}) whose homography has no decomposition "
+            "with points in front of both cameras",
+            degeneracy="planar",
+            **honesty,
+        )
     total = float(np.count_nonzero(scored[0][1]))
     candidates = tuple((pose, float(np.count_nonzero(m)) / total) for pose, m in scored[:2])
     decided = len(scored) == 1
@@ -780,17 +811,25 @@ def _planar_essential(estimator, selected, threshold_px, fail_mask, honesty, fou
         tail = _log_binomial_half_tail(only_best, only_best + only_second)
         decided = tail < np.log(_PLANAR_SIGN_LEVEL)
     if not decided:
-        return EssentialResult(None, None, fail_mask, False,
-                               f"a planar scene ({detail}): two relative poses explain it (the "
-                               "two-fold ambiguity of a homography; no points off the plane "
-                               "decide), see candidates", degeneracy="planar",
-                               candidates=candidates, **honesty)  # fmt: skip
+        return EssentialResult(
+            None,
+            None,
+            fail_mask,
+            False,
+            f"a planar scene ({detail}): two relative poses explain it (the "
+            "two-fold ambiguity of a homography; no points off the plane "
+            "decide), see candidates",
+            degeneracy="planar",
+            candidates=candidates,
+            **honesty,
+        )
     best_pose, best_mask = scored[0]
     essential, pose, mask = found
     if np.count_nonzero(mask) < np.count_nonzero(best_mask):
         # The search stopped at the other candidate, or short of the plane: refit from the best.
-        essential, mask = _final_essential(estimator, essential_from_pose(best_pose), best_mask,
-                                           threshold_px)  # fmt: skip
+        essential, mask = _final_essential(
+            estimator, essential_from_pose(best_pose), best_mask, threshold_px
+        )
         inliers = np.flatnonzero(mask)
         recovered = _recover_from_rays(essential, rays1[inliers], rays2[inliers])
         if not recovered.success or (
@@ -803,12 +842,20 @@ def _planar_essential(estimator, selected, threshold_px, fail_mask, honesty, fou
             mask = mask.copy()
             mask[inliers] = recovered.in_front
     if np.count_nonzero(mask) <= EssentialEstimator.sample_size:
-        return EssentialResult(None, None, fail_mask, False,
-                               f"a planar scene ({detail}) whose best relative pose leaves "
-                               f"{int(np.count_nonzero(mask))} inliers", degeneracy="planar",
-                               candidates=candidates, **honesty)  # fmt: skip
-    return EssentialResult(essential, pose, mask, True, degeneracy="planar",
-                           candidates=candidates, **honesty)  # fmt: skip
+        return EssentialResult(
+            None,
+            None,
+            fail_mask,
+            False,
+            f"a planar scene ({detail}) whose best relative pose leaves "
+            f"{int(np.count_nonzero(mask))} inliers",
+            degeneracy="planar",
+            candidates=candidates,
+            **honesty,
+        )
+    return EssentialResult(
+        essential, pose, mask, True, degeneracy="planar", candidates=candidates, **honesty
+    )
 
 
 # The sign test of a planar scene's two candidates, and the angle within which a refit from the
@@ -852,8 +899,13 @@ def _final_essential(estimator, essential, mask, threshold_px):
     for _ in range(_FINAL_ROUNDS):
         near = np.flatnonzero(errors < (_FINAL_SUPPORT**2) * t2)
         weights = 1.0 / (1.0 + errors[near] / t2)
-        refit = refine_essential(essential, estimator.rays1[near], estimator.rays2[near],
-                                 iterations=_FINAL_ITERATIONS, weights=weights)  # fmt: skip
+        refit = refine_essential(
+            essential,
+            estimator.rays1[near],
+            estimator.rays2[near],
+            iterations=_FINAL_ITERATIONS,
+            weights=weights,
+        )
         if refit is None:
             break
         essential = refit
@@ -865,8 +917,12 @@ def _final_essential(estimator, essential, mask, threshold_px):
     essential, mask = best
     for _ in range(_FINAL_ROUNDS):
         inliers = np.flatnonzero(mask)
-        refit = refine_essential(essential, estimator.rays1[inliers], estimator.rays2[inliers],
-                                 iterations=_FINAL_ITERATIONS)  # fmt: skip
+        refit = refine_essential(
+            essential,
+            estimator.rays1[inliers],
+            estimator.rays2[inliers],
+            iterations=_FINAL_ITERATIONS,
+        )
         if refit is None:
             break
         errors = estimator.squared_errors(refit[None])[0]

@@ -121,8 +121,10 @@ def fundamental_refit(pixels1, pixels2, indices):
     valid = kernels.fundamental_refit(
         np.ascontiguousarray(pixels1, dtype=np.float64),
         np.ascontiguousarray(pixels2, dtype=np.float64),
-        _indices(indices, len(pixels1)), DEGENERATE_RTOL, fundamental,
-    )  # fmt: skip
+        _indices(indices, len(pixels1)),
+        DEGENERATE_RTOL,
+        fundamental,
+    )
     return fundamental, bool(valid)
 
 
@@ -154,8 +156,9 @@ class FundamentalEstimator:
             models = np.empty((len(samples), 3, 3, 3))
             counts = np.empty(len(samples), dtype=np.int64)
             samples = np.ascontiguousarray(samples, dtype=np.int64)
-            kernels.fundamental_7pt_batch(self._n1, self._n2, samples, self._t1, self._t2, models,
-                                          counts)  # fmt: skip
+            kernels.fundamental_7pt_batch(
+                self._n1, self._n2, samples, self._t1, self._t2, models, counts
+            )
             return models, counts
         models, counts = _solve_7pt(self._n1[samples], self._n2[samples])
         models = self._t2.T @ models @ self._t1
@@ -165,8 +168,9 @@ class FundamentalEstimator:
     def squared_errors(self, models, indices=None):
         kernels = _kernels()
         if kernels is not None:
-            return _compiled_errors(kernels.sampson_errors, models, indices, self.num_data,
-                                    self.pixels1, self.pixels2)  # fmt: skip
+            return _compiled_errors(
+                kernels.sampson_errors, models, indices, self.num_data, self.pixels1, self.pixels2
+            )
         if indices is None:
             return _sampson_squared_pixels(models, self._h1, self._h2)
         return _sampson_squared_pixels(models, self._h1[indices], self._h2[indices])
@@ -176,8 +180,16 @@ class FundamentalEstimator:
         kernels = _kernels()
         if kernels is None:
             return _reference_score(self, models, indices, threshold_sq)
-        return _compiled_score(kernels.sampson_score, models, indices, self.num_data,
-                               threshold_sq, bound, self.pixels1, self.pixels2)  # fmt: skip
+        return _compiled_score(
+            kernels.sampson_score,
+            models,
+            indices,
+            self.num_data,
+            threshold_sq,
+            bound,
+            self.pixels1,
+            self.pixels2,
+        )
 
     def refine(self, model, inliers):
         fundamental, valid = fundamental_refit(self.pixels1, self.pixels2, inliers)
@@ -259,11 +271,17 @@ def refine_essential(essential, rays1, rays2, iterations=_LM_ITERATIONS, weights
         sqrt_w = np.broadcast_to(np.asarray(sqrt_w, dtype=np.float64), (len(rays1),))
         out = np.empty((3, 3))
         kernels.refine_essential_lm(
-            np.ascontiguousarray(u, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64),
+            np.ascontiguousarray(u, dtype=np.float64),
+            np.ascontiguousarray(v, dtype=np.float64),
             np.ascontiguousarray(rays1, dtype=np.float64),
-            np.ascontiguousarray(rays2, dtype=np.float64), np.ascontiguousarray(sqrt_w),
-            rot_steps, int(iterations), _LM_DIFF_STEP, _LM_DAMPING, out,
-        )  # fmt: skip
+            np.ascontiguousarray(rays2, dtype=np.float64),
+            np.ascontiguousarray(sqrt_w),
+            rot_steps,
+            int(iterations),
+            _LM_DIFF_STEP,
+            _LM_DAMPING,
+            out,
+        )
         return out
 
     def model(u, v):
@@ -341,8 +359,9 @@ class EssentialEstimator:
         kernels = _kernels()
         if kernels is not None:
             data = (self.rays1, self.rays2, self._usable_mask(), self._f2)
-            return _compiled_errors(kernels.ray_sampson_errors, models, indices, self.num_data,
-                                    *data)  # fmt: skip
+            return _compiled_errors(
+                kernels.ray_sampson_errors, models, indices, self.num_data, *data
+            )
         if indices is None:
             errors = ray_sampson_squared(models, self.rays1, self.rays2) * self._f2
             usable = self._usable
@@ -359,14 +378,26 @@ class EssentialEstimator:
         kernels = _kernels()
         if kernels is None:
             return _reference_score(self, models, indices, threshold_sq)
-        return _compiled_score(kernels.ray_sampson_score, models, indices, self.num_data,
-                               threshold_sq, bound, self.rays1, self.rays2,
-                               self._usable_mask(), self._f2)  # fmt: skip
+        return _compiled_score(
+            kernels.ray_sampson_score,
+            models,
+            indices,
+            self.num_data,
+            threshold_sq,
+            bound,
+            self.rays1,
+            self.rays2,
+            self._usable_mask(),
+            self._f2,
+        )
 
     def _usable_mask(self):
         if self._usable_all is None:
-            self._usable_all = (np.ones(self.num_data, dtype=bool) if self._usable is None
-                                else np.ascontiguousarray(self._usable, dtype=bool))  # fmt: skip
+            self._usable_all = (
+                np.ones(self.num_data, dtype=bool)
+                if self._usable is None
+                else np.ascontiguousarray(self._usable, dtype=bool)
+            )
         return self._usable_all
 
     def refine(self, model, inliers):
@@ -466,14 +497,23 @@ class HomographyEstimator:
         kernels = _kernels()
         if kernels is None:
             return _reference_score(self, models, indices, threshold_sq)
-        return _compiled_score(kernels.transfer_score, models, indices, self.num_data,
-                               threshold_sq, bound, self.pixels1, self.pixels2)  # fmt: skip
+        return _compiled_score(
+            kernels.transfer_score,
+            models,
+            indices,
+            self.num_data,
+            threshold_sq,
+            bound,
+            self.pixels1,
+            self.pixels2,
+        )
 
     def squared_errors(self, models, indices=None):
         kernels = _kernels()
         if kernels is not None:
-            return _compiled_errors(kernels.transfer_errors, models, indices, self.num_data,
-                                    self.pixels1, self.pixels2)  # fmt: skip
+            return _compiled_errors(
+                kernels.transfer_errors, models, indices, self.num_data, self.pixels1, self.pixels2
+            )
         h1 = self._h1 if indices is None else self._h1[indices]
         p2 = self.pixels2 if indices is None else self.pixels2[indices]
         mapped = models @ h1.T  # (M, 3, n)

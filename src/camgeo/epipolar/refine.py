@@ -107,7 +107,7 @@ def refine_relative_pose(
             ResidualGroup(
                 "sampson", sampson, ["cam2_from_cam1"], loss=loss, loss_scale=float(loss_scale_px)
             )
-        ],  # fmt: skip
+        ],
     )
     result = solve_least_squares(problem, max_iterations=max_iterations)
     pose = result.values["cam2_from_cam1"]

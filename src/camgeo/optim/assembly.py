@@ -256,9 +256,11 @@ class Assembly:
                     continue
                 if ref.reducer.compiled:
                     _kernels().accumulate_gradient(
-                        gradients[ref.family], ref.reducer.row_slots, _contiguous(jacobian),
+                        gradients[ref.family],
+                        ref.reducer.row_slots,
+                        _contiguous(jacobian),
                         _contiguous(residuals),
-                    )  # fmt: skip
+                    )
                     continue
                 rows = np.einsum("mrt,mr->mt", jacobian, residuals)
                 ref.reducer.add_into(gradients[ref.family], rows)

@@ -210,10 +210,20 @@ class _Structure:
             rec_b = np.empty(num_records, np.int64)
             batch_ptr = np.zeros(num_batches + 1, np.int64)
             num_groups = _compiled.core("optim").pair_records(
-                self.ent_ptr, self.ent_block, self.ent_row, self.ent_col, self.ent_dim,
-                self.num_rest_blocks, batch, pair_ptr, pair_col, pair_dim, rec_a, rec_b,
+                self.ent_ptr,
+                self.ent_block,
+                self.ent_row,
+                self.ent_col,
+                self.ent_dim,
+                self.num_rest_blocks,
+                batch,
+                pair_ptr,
+                pair_col,
+                pair_dim,
+                rec_a,
+                rec_b,
                 batch_ptr,
-            )  # fmt: skip
+            )
             self._pairs = (
                 pair_ptr[: num_groups + 1],
                 pair_col[:num_groups],
@@ -284,10 +294,18 @@ class _Parts:
         self.rhs = self.b_r.copy()  # b_r - B C^-1 b_e
         src, transposed = s.source(values)
         kernels.gather_rows(
-            s.row_ptr, s.row_col, s.ent_src, s.ent_row, s.ent_dim,
-            np.ascontiguousarray(src, dtype=np.float64), transposed, self.l_inv, self.b_e,
-            self.v, self.rhs,
-        )  # fmt: skip
+            s.row_ptr,
+            s.row_col,
+            s.ent_src,
+            s.ent_row,
+            s.ent_dim,
+            np.ascontiguousarray(src, dtype=np.float64),
+            transposed,
+            self.l_inv,
+            self.b_e,
+            self.v,
+            self.rhs,
+        )
 
 
 def _rest_matrix(structure: _Structure, parts: _Parts) -> np.ndarray:

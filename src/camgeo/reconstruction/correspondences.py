@@ -214,8 +214,9 @@ def find_image_correspondences(
                 continue
             matches[(i, j)] = pairs
             reasons[(i, j)] = ""
-            edges.extend((d, i, a, j, b) for d, (a, b) in zip(dists.tolist(), pairs.tolist(),
-                                                                strict=True))  # fmt: skip
+            edges.extend(
+                (d, i, a, j, b) for d, (a, b) in zip(dists.tolist(), pairs.tolist(), strict=True)
+            )
     observations, conflicts = _tracks(edges, keypoints, n)
     return CorrespondenceResult(observations, keypoints, matches, reasons, conflicts)
 

@@ -354,9 +354,16 @@ def render_scene(
     meshes = [mesh for mesh, _, _ in items]
     trace = _render_tiled if method == "tiled" else _render_reference
     result = trace(
-        rays, vertices_cam, all_faces, all_skip, bool(cull_backfaces), starts, meshes, back,
+        rays,
+        vertices_cam,
+        all_faces,
+        all_skip,
+        bool(cull_backfaces),
+        starts,
+        meshes,
+        back,
         shading == "headlight",
-    )  # fmt: skip
+    )
     return Rendering(**result, num_degenerate=int(all_skip.sum()), rays=rays)
 
 
@@ -380,9 +387,22 @@ def _render_tiled(rays, vertices_cam, faces, skip, cull, starts, meshes, back, h
     light = np.empty((height, width) if headlight else (1, 1))
     owner = np.repeat(np.arange(len(meshes), dtype=np.int64), np.diff(starts))
     kernels.trace_tiles(
-        rays._tiles, offsets, candidates, tri, owner, starts, rays._grid[0], headlight, AMBIENT,
-        distance, depth, mesh_id, triangle_id, weights, light,
-    )  # fmt: skip
+        rays._tiles,
+        offsets,
+        candidates,
+        tri,
+        owner,
+        starts,
+        rays._grid[0],
+        headlight,
+        AMBIENT,
+        distance,
+        depth,
+        mesh_id,
+        triangle_id,
+        weights,
+        light,
+    )
     color = np.array(back, dtype=np.float64, order="C")
     for index, mesh in enumerate(meshes):
         source = mesh.color_source

@@ -216,13 +216,33 @@ def project_brown_conrady(intrinsics: np.ndarray, points_cam: np.ndarray, *, jac
     zero, one = np.zeros(n), np.ones(n)
     d_intrinsics = np.empty((n, 2, 9))
     d_intrinsics[:, 0] = np.stack(
-        [xd, zero, one, zero, fx * x * r2, fx * x * r4, fx * 2 * x * y, fx * (r2 + 2 * x * x),
-         fx * x * r4 * r2], axis=-1,
-    )  # fmt: skip
+        [
+            xd,
+            zero,
+            one,
+            zero,
+            fx * x * r2,
+            fx * x * r4,
+            fx * 2 * x * y,
+            fx * (r2 + 2 * x * x),
+            fx * x * r4 * r2,
+        ],
+        axis=-1,
+    )
     d_intrinsics[:, 1] = np.stack(
-        [zero, yd, zero, one, fy * y * r2, fy * y * r4, fy * (r2 + 2 * y * y), fy * 2 * x * y,
-         fy * y * r4 * r2], axis=-1,
-    )  # fmt: skip
+        [
+            zero,
+            yd,
+            zero,
+            one,
+            fy * y * r2,
+            fy * y * r4,
+            fy * (r2 + 2 * y * y),
+            fy * 2 * x * y,
+            fy * y * r4 * r2,
+        ],
+        axis=-1,
+    )
     d_radial = k1 + 2.0 * k2 * r2 + 3.0 * k3 * r4  # d radial / d r2
     dxd_dx = radial + 2.0 * x * x * d_radial + 2.0 * p1 * y + 6.0 * p2 * x
     dxd_dy = 2.0 * x * y * d_radial + 2.0 * p1 * x + 2.0 * p2 * y
@@ -302,9 +322,13 @@ def calibration_like(
     tilt = rng.uniform(-0.6, 0.6, (num_views, 2))
     rvec = np.concatenate([tilt, rng.uniform(-0.3, 0.3, (num_views, 1))], axis=1)
     translation = np.stack(
-        [rng.uniform(-0.08, 0.08, num_views), rng.uniform(-0.06, 0.06, num_views),
-         rng.uniform(0.45, 0.7, num_views)], axis=-1,
-    )  # fmt: skip
+        [
+            rng.uniform(-0.08, 0.08, num_views),
+            rng.uniform(-0.06, 0.06, num_views),
+            rng.uniform(0.45, 0.7, num_views),
+        ],
+        axis=-1,
+    )
     cam_from_target = Pose.from_rvec_tvec(rvec, translation, frames=("cam", "target"))
     points_cam = cam_from_target.apply(points_target)  # (V, N, 3)
     pixels, _, _ = project_brown_conrady(intrinsics, points_cam.reshape(-1, 3), jacobians=False)
@@ -339,9 +363,16 @@ def calibration_like(
             ParameterBlock("intrinsics", start_intrinsics),
             _pose_block("poses", start_poses, poses),
         ],
-        [ResidualGroup("corners", reprojection, ["intrinsics", "poses"],
-                       indices={"poses": view_idx}, **group)],
-    )  # fmt: skip
+        [
+            ResidualGroup(
+                "corners",
+                reprojection,
+                ["intrinsics", "poses"],
+                indices={"poses": view_idx},
+                **group,
+            )
+        ],
+    )
     truth = {"intrinsics": intrinsics, "poses": cam_from_target}
     return SampleProblem(
         problem, truth, {"points_target": points_target, "pixels": pixels, "view_idx": view_idx}
@@ -432,9 +463,16 @@ def bundle_adjustment_like(
             _pose_block("cameras", start_poses, poses, fixed=fixed),
             ParameterBlock("points", start_points),
         ],
-        [ResidualGroup("observations", reprojection, ["cameras", "points"],
-                       indices=[camera_idx, point_idx], **group)],
-    )  # fmt: skip
+        [
+            ResidualGroup(
+                "observations",
+                reprojection,
+                ["cameras", "points"],
+                indices=[camera_idx, point_idx],
+                **group,
+            )
+        ],
+    )
     truth = {"cameras": cams_from_world, "points": points}
     return SampleProblem(
         problem, truth, {"camera_idx": camera_idx, "point_idx": point_idx, "pixels": pixels}

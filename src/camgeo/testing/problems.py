@@ -189,9 +189,11 @@ def _project(camera: Camera, points_cam: np.ndarray) -> np.ndarray:
 def _in_image(camera: Camera, pixels: np.ndarray) -> np.ndarray:
     width, height = camera.image_size
     return (
-        (pixels[:, 0] >= 0) & (pixels[:, 0] <= width - 1)
-        & (pixels[:, 1] >= 0) & (pixels[:, 1] <= height - 1)
-    )  # fmt: skip
+        (pixels[:, 0] >= 0)
+        & (pixels[:, 0] <= width - 1)
+        & (pixels[:, 1] >= 0)
+        & (pixels[:, 1] <= height - 1)
+    )
 
 
 def _outlier_positions(rng, num_points: int, outlier_ratio: float) -> np.ndarray:

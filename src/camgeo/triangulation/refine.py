@@ -103,9 +103,15 @@ def normal_equations(views: Views, evaluated, residuals, valid, d_cam, num_point
     cannot project)."""
     kernels = _compiled.core("triangulation")
     return kernels.normal_equations(
-        views.point_idx, evaluated, views.image_idx, residuals, valid, d_cam, views.rotations,
+        views.point_idx,
+        evaluated,
+        views.image_idx,
+        residuals,
+        valid,
+        d_cam,
+        views.rotations,
         num_points,
-    )  # fmt: skip
+    )
 
 
 def contiguous(obs: np.ndarray):
@@ -141,7 +147,20 @@ def refine_points(views: Views, points: np.ndarray, active: np.ndarray, max_iter
         evaluation = evaluate_points(views, trial, active, jacobians=True)
         new_h, new_g, new_cost = normal_equations(views, *evaluation[:4], num_points)
         kernels.accept_steps(
-            idx, step, predicted, points, hessian, gradient, cost, new_h, new_g, new_cost,
-            damping, active, _STEP_TOL, _COST_TOL, _LAMBDA_MAX,
-        )  # fmt: skip
+            idx,
+            step,
+            predicted,
+            points,
+            hessian,
+            gradient,
+            cost,
+            new_h,
+            new_g,
+            new_cost,
+            damping,
+            active,
+            _STEP_TOL,
+            _COST_TOL,
+            _LAMBDA_MAX,
+        )
     return points, iterations

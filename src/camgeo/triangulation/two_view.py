@@ -109,9 +109,16 @@ def triangulate_rays(y1, y2, rotation, translation, method="linear"):
     offsets = np.arange(0, 2 * n + 1, 2, dtype=np.int64)
     code = kernels.METHOD_MIDPOINT if method == "midpoint" else kernels.METHOD_LINEAR
     points, _ = kernels.triangulate(
-        rays, np.ones(2 * n, dtype=bool), image_idx, order, offsets, rotations, centres,
-        np.ones((2, 2)), code,
-    )  # fmt: skip
+        rays,
+        np.ones(2 * n, dtype=bool),
+        image_idx,
+        order,
+        offsets,
+        rotations,
+        centres,
+        np.ones((2, 2)),
+        code,
+    )
     valid = kernels.two_view_valid(points, y1, y2, rotation, translation, _PARALLEL_SIN)
     points[~valid] = 0.0
     return points, valid

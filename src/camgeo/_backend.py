@@ -4,7 +4,7 @@ Lives here: choosing the namespace of a call's arrays, dtype promotion and
 moving values into one namespace. Validation of shapes and values lives in
 ``_validation``; the maths lives in the modules that use these helpers.
 
-Rules (DESIGN, "Precision and backends"):
+Rules (docs/architecture.md, "Precision and backends"):
 
 - A call with any torch tensor runs in torch, on that tensor's device; NumPy
   arrays, lists and scalars given beside it are converted to it. Otherwise

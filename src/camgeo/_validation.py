@@ -1,7 +1,7 @@
 """The one place that checks the arguments of public functions.
 
 Every public function validates its inputs here, once, at the boundary, so
-that every broken contract reads the same way (DESIGN, "Bad input")::
+that every broken contract reads the same way (docs/architecture.md, "Bad input")::
 
     ValueError: points_world must have shape (..., N, 3); got (100, 2)
     ValueError: pixels has N=99 but points_world has N=100
@@ -227,8 +227,8 @@ def as_float_arrays(
     min_sizes : mapping of str to int, optional
         Smallest allowed value of a named size, e.g. ``{"N": 4}``.
     xp : namespace, optional
-        Force the namespace and float64 (estimators pass NumPy: DESIGN's
-        "compute in float64 and return NumPy"); else the call's own.
+        Force the namespace and float64 (estimators pass NumPy: they
+        compute in float64 and return NumPy); else the call's own.
 
     Returns
     -------
@@ -314,7 +314,7 @@ def check_choice(name: str, value: Any, choices) -> Any:
 
 
 def as_rng(rng: Any) -> np.random.Generator:
-    """A ``numpy.random.Generator`` from a generator, a seed or None (DESIGN, "Randomness")."""
+    """A ``numpy.random.Generator`` from a generator, a seed or None: a seed reproduces."""
     if isinstance(rng, np.random.Generator):
         return rng
     if rng is None or (isinstance(rng, numbers.Integral) and not isinstance(rng, bool)):

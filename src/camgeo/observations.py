@@ -1,7 +1,7 @@
 """Multi-view observations: which point is seen in which image, at which pixel.
 
 Lives here: :class:`Observations`, the one structure that multi-view data
-travels in (DESIGN, "Multi-view data travels as one structure"): the
+travels in (docs/architecture.md, "Multi-view data"): the
 correspondence finder produces it, triangulation and bundle adjustment
 consume it. It is NumPy-only bookkeeping. Does not live here: finding the
 correspondences (``reconstruction/``), the 3D points and the cameras

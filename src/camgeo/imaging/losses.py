@@ -4,7 +4,7 @@ Lives here: :func:`photometric_loss` and the SSIM map it uses, :func:`ssim`.
 The warps that produce the synthesized view are ``depth_warp.py``.
 
 Images are NumPy ``(H, W)`` or ``(H, W, C)`` arrays, or torch ``(..., C, H, W)``
-tensors (DESIGN, "Images"); one array-API implementation serves both, and
+tensors (docs/conventions.md, "Pixels and images"); one array-API implementation serves both, and
 the torch path is differentiable.
 """
 

@@ -4,7 +4,7 @@ Lives here: :func:`sample_image` and the machinery the warps share with it
 (image layouts, the exact bilinear and nearest kernels, the ``cv2.remap``
 fast path). The warps themselves live in ``warp2d.py``.
 
-Conventions (DESIGN, "Pixels"): pixels are ``(x, y)``, ``x`` the column to
+Conventions (docs/conventions.md, "Pixels and images"): pixels are ``(x, y)``, ``x`` the column to
 the right, ``y`` the row downwards, integer coordinates at pixel centres and
 ``(0, 0)`` the centre of the top-left pixel. The image covers the closed box
 ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``, the union of its pixel squares.
@@ -169,7 +169,7 @@ def check_pixels(pixels, xp, *, device=None, check_finite: bool = True, name: st
     if any(int(n) == 0 for n in pixels.shape):
         raise ValueError(f"{name} must not be empty; got shape {shape_text(tuple(pixels.shape))}")
     if check_finite:
-        # One namespace, one message format (DESIGN, "Bad input").
+        # One namespace, one message format (docs/architecture.md, "Bad input").
         as_float_arrays({name: (pixels, None)}, check_finite=True)
     return pixels
 
@@ -674,8 +674,8 @@ def sample_image(
       one-sided one from the right). Nearest sampling is piecewise constant:
       its gradient with respect to the pixels is zero, not an approximation
       of anything. float16 and bfloat16 images are interpolated in float32.
-    - The name: the call samples an image, and the image comes first as
-      DESIGN orders data; the undistortion and warping functions are built
+    - The name: the call samples an image, and the image comes first
+      (data before cameras and options); the undistortion and warping functions are built
       on it.
     - The cv2.remap path turns coordinates into fixed point with 1/32 px
       steps (OpenCV 4.x for every dtype; measured on OpenCV 5.1: still for

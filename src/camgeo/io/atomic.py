@@ -2,7 +2,7 @@
 
 Every writer of files in camgeo goes through :func:`atomic_write`, so that a
 crash, an exception or a full disk in the middle of a write never leaves a
-half-written file behind (DESIGN, "Bad input"): readers see either the old
+half-written file behind: readers see either the old
 file or the whole new one. The rename is :func:`os.replace`, which is atomic
 when source and target lie on the same file system, hence the temporary file
 in the target's own folder.

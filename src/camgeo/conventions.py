@@ -1,43 +1,14 @@
 """Axis, pose, mesh and pixel conventions, and the explicit converters between them.
 
-camgeo's own conventions (``docs/conventions.md`` states each with an example):
+camgeo's own: the OpenCV camera frame (+x right, +y down, +z forward); pixels ``(u, v)``
+with ``(0, 0)`` the centre of the top-left pixel; poses named ``b_from_a``. Other
+software uses other axes and pixel origins, and nothing converts silently: name the
+conventions (:class:`Convention`, :data:`OPENCV`, :data:`OPENGL`, :data:`UNITY`,
+:data:`ROS_BODY`, ...) and call a converter (:func:`basis_change`, :func:`convert_points`,
+:func:`convert_pose`, :func:`convert_mesh`, :func:`pixels_from_colmap`, ...). Quaternion
+order and Euler angles are converted in :mod:`camgeo.lie.so3`.
 
-- Camera frame: OpenCV's, +x right, +y down, +z forward (the looking
-  direction), right-handed; the same as COLMAP's and the ROS optical frame.
-- Pixels ``(u, v)``: u to the right, v down, integer values at pixel centres,
-  ``(0, 0)`` the centre of the top-left pixel; image sizes ``(width, height)``.
-- Poses are named ``b_from_a`` (``p_b = b_from_a @ p_a``); a camera stores
-  ``cam_from_world``.
-
-Other software uses other axes (OpenGL/Blender/pyrender/ARKit cameras look
-down -z with +y up, Unity is left-handed, ROS bodies have +x forward and +z
-up) and other pixel origins (COLMAP: +0.5; OpenGL: bottom-left). Nothing
-converts silently: name the conventions and call a converter here.
-
-- :class:`Convention` and the named values :data:`OPENCV` (= :data:`COLMAP`,
-  :data:`ROS_OPTICAL`), :data:`OPENGL` (= :data:`BLENDER_CAMERA`,
-  :data:`PYRENDER`, :data:`ARKIT`), :data:`UNITY`, :data:`ROS_BODY`,
-  :data:`PYTORCH3D`; :func:`convention` looks one up by name.
-- :func:`basis_change` (a signed permutation ``dst_from_src``),
-  :data:`opengl_from_opencv`, :func:`convert_points`, :func:`convert_pose`,
-  :func:`convert_mesh`.
-- Pixels: :func:`pixels_from_colmap`, :func:`colmap_from_pixels`,
-  :func:`pixels_from_opengl_window`, :func:`opengl_window_from_pixels`,
-  :func:`pixels_from_opengl_ndc`, :func:`opengl_ndc_from_pixels`.
-
-Quaternion order (wxyz in camgeo, xyzw in SciPy, ROS and Unity) and Euler
-angles are converted in :mod:`camgeo.lie.so3`, not here.
-
-Examples
---------
->>> import numpy as np
->>> from camgeo.conventions import OPENCV, OPENGL, basis_change, convert_points
->>> basis_change(OPENGL, OPENCV)  # opengl_from_opencv
-array([[ 1.,  0.,  0.],
-       [ 0., -1.,  0.],
-       [ 0.,  0., -1.]])
->>> convert_points(np.array([[0.0, 0.0, 2.0]]), src=OPENCV, dst=OPENGL)  # 2 in front
-array([[ 0.,  0., -2.]])
+See docs/conventions.md, "The conventions module", and the rest of that page.
 """
 
 from __future__ import annotations

@@ -1,21 +1,12 @@
 """Homogeneous coordinates, 2D transforms as 3x3 matrices, and the normalized DLT homography.
 
 Lives here: conversion to and from homogeneous coordinates, the 2D rotation,
-translation, scaling and similarity matrices, applying a 3x3 homography or
-affine map to 2D points, and the closed-form (normalized DLT) homography fit.
-Does not live here: robust homography estimation (RANSAC, refinement on
-reprojection error, decomposition into poses), which lives in ``epipolar/``.
+translation, scaling and similarity matrices, applying a 3x3 homography or affine map
+to 2D points, and the normalized DLT homography fit. Robust homography estimation lives
+in ``epipolar/``. NumPy and torch alike (array API); leading batch axes broadcast. A
+3x3 matrix ``dst_from_src`` maps ``p_dst ~ dst_from_src @ p_src``.
 
-Every function is written once against the array API: NumPy arrays in, NumPy
-arrays out; torch tensors in, differentiable torch tensors out, with the
-dtype (float32 stays float32) and device they were given. Leading batch axes
-broadcast.
-
-Convention: a 3x3 matrix named ``dst_from_src`` maps homogeneous ``src``
-coordinates to ``dst`` coordinates, ``p_dst ~ dst_from_src @ p_src``, so that
-maps compose by name: ``c_from_a = c_from_b @ b_from_a``. In pixel
-coordinates, ``(u, v)`` with ``u`` to the right, ``v`` down and ``(0, 0)`` at
-the centre of the top-left pixel.
+See docs/warping.md, "Homogeneous coordinates and 2D transforms".
 """
 
 from __future__ import annotations

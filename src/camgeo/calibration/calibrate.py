@@ -1,51 +1,14 @@
 """Calibrating one camera from views of a planar target: ``calibrate_camera``.
 
-The problem (OpenCV's ``calibrateCamera``, Zhang's maximum likelihood
-estimate): over the intrinsics ``theta`` of a camera model and one pose
-``cam_from_target`` per view, minimize the reprojection error
+Minimizes, over the intrinsics ``theta`` and one pose ``cam_from_target`` ``T_v`` per view
+(OpenCV's ``calibrateCamera``, Zhang's maximum likelihood estimate),
 
     sum over views v, corners n of  rho(| project(theta, T_v X_n) - u_vn |^2)
 
-with ``rho`` the identity (least squares, the default) or a robust loss.
+from Zhang's closed form (or the caller's ``guess``), by ``camgeo.optim``. Degenerate data
+come back with ``success=False`` and a ``reason``; broken contracts raise.
 
-- Start: Zhang's closed form (``calibration/init.py``) for the pinhole
-  model with the principal point at the image centre (as OpenCV starts), the
-  focal-length search for Kannala-Brandt, or the caller's ``guess`` (whose
-  rays give the poses).
-- Refinement: ``camgeo.optim.solve_least_squares``. The intrinsics are one
-  Euclidean block shared by every corner, the poses one ``SE3`` family with
-  a block per view, and all corners are one residual group evaluated in one
-  vectorized call with the camera model's analytic Jacobians.
-  The normal equations have an arrow structure (the intrinsics couple with
-  every view, views not with each other), which the optimizer assembles
-  block by block, so an iteration costs time linear in the number of views.
-- The poses move about the board: during the refinement each view's target
-  frame has its origin at the centroid ``c_v`` of the view's corners
-  (``T'_v = T_v (I, c_v)``), updated on the right, ``T' <- T' exp(delta)``, so
-  that ``d pixel / d delta = d pixel / d p_cam [R | -R hat(q)]`` with ``q = p -
-  c_v``: a step turns the board about its own centre (OpenCV's ``rvec`` turns
-  it about the target origin). The left update ``T <- exp(delta) T`` turns it
-  about the camera centre, which shifts the board's image much as a
-  translation does (nearly parallel Jacobian columns, which a diagonal
-  damping treats as independent). On well-determined problems both take
-  the same iterations to the same minimum. On the rational model on OpenCV's
-  left*.jpg, whose cost keeps falling along a valley without a minimum
-  (``_rational_pole``), the board-centred update gets to OpenCV's RMS in 500
-  to 1100 iterations and the left update in 1650 to 1720, with this
-  optimizer's damping rule; how fast a path crawls along such a valley
-  depends on the damping rule as much as on the parameterization.
-- Fixed parameters keep their start values bit for bit; a fixed aspect
-  ratio ties ``fx = a fy`` (``fx`` is then computed from ``fy``, and its
-  derivative is added to ``fy``'s).
-- The result carries the covariance of the intrinsics, ``sigma^2 (J^T J)^-1``
-  with ``sigma^2`` the residual variance at the solution (``2 cost /
-  (2 M - free parameters)``, as OpenCV's ``calibrateCameraExtended``),
-  marginalized over the poses.
-
-Degenerate data come back with ``success=False`` and a ``reason`` (views
-that do not determine the intrinsics, collinear points, fewer corners than
-unknowns, corners that fit no camera: an RMS error above 10 px, as a wrong
-board size gives); broken contracts raise.
+See docs/calibration.md, "Calibrating one camera".
 """
 
 from __future__ import annotations
@@ -385,7 +348,10 @@ def _project_unbounded(model: PinholeModel, params: np.ndarray, points_cam: np.n
 
 
 class _Corners:
-    """All corners of all views as one residual group (see the module docstring)."""
+    """All corners of all views as one residual group.
+
+    See docs/calibration.md, "Calibrating one camera".
+    """
 
     def __init__(self, cls, num_distortion, skew, points, pixels, aspect: float | None):
         self.cls, self.num_distortion, self.skew = cls, num_distortion, skew

@@ -1,29 +1,12 @@
 """Finding a calibration target's corners in images, through OpenCV.
 
-:func:`detect_corners` runs OpenCV's detectors over images or image files and
-returns, per image, the ids of the corners it found and their pixels:
+:func:`detect_corners` runs OpenCV's detectors (``cv2.findChessboardCornersSB``, then
+``cv2.findChessboardCorners`` with ``cornerSubPix``; ``cv2.aruco.CharucoDetector`` for
+ChArUco boards) and returns, per image, the ids and pixels of the corners found, in
+camgeo's pixel convention (which is OpenCV's). An image where the target is not found,
+or a file that cannot be read, is listed by name in the result.
 
-- chessboards: ``cv2.findChessboardCornersSB`` (EXHAUSTIVE | ACCURACY), and
-  where it finds nothing ``cv2.findChessboardCorners`` (ADAPTIVE_THRESH |
-  NORMALIZE_IMAGE) refined by ``cv2.cornerSubPix``. A chessboard is found
-  whole or not at all. OpenCV may start its corner list at either end of
-  the board; where a half turn changes the board's colours (``cols + rows``
-  odd, see :mod:`camgeo.calibration.targets`) the list is put in the
-  target's order by the colour of the squares between the corners, so that
-  a corner has the same id in every view and with either detector.
-- ChArUco boards: ``cv2.aruco.CharucoDetector`` (OpenCV >= 4.7), which
-  identifies each corner by the markers around it, so that partly visible
-  and occluded boards give the corners that are seen.
-
-Pixel convention: OpenCV's corner coordinates put pixel centres at integer
-coordinates with (0, 0) the centre of the top-left pixel, camgeo's
-convention, so they are returned as they are (checked by the tests, which
-render a board, warp it into a synthetic photo by a known homography with
-``cv2.warpPerspective`` and find its corners where the homography puts them).
-
-Nothing is dropped silently: an image where the target is not found, and a
-file that cannot be read, are listed by name in the result (and the other
-images go on).
+See docs/calibration.md, "Detecting target corners".
 """
 
 from __future__ import annotations

@@ -1,47 +1,13 @@
 """Closed-form starting points for calibration: Zhang's method, and a fisheye search.
 
-Pinhole cameras (:func:`initialize_pinhole`), after Z. Zhang, "A flexible
-new technique for camera calibration", IEEE TPAMI 22(11), 2000:
+:func:`initialize_pinhole` follows Z. Zhang, "A flexible new technique for camera
+calibration", IEEE TPAMI 22(11), 2000: per-view homographies ``H ~ K [r1 r2 t]``,
+``B = K^-T K^-1`` from the orthonormality of ``r1, r2``, the poses, then radial
+distortion by linear least squares. :func:`initialize_fisheye` searches the focal length
+of the equidistant model. Degenerate views (collinear points, too few views, views that
+do not determine the intrinsics) give ``success=False`` with a ``reason``.
 
-1. Per view, the homography ``img_from_target`` of the board plane
-   (``camgeo.homogeneous.homography_dlt``, the normalized DLT):
-   ``H ~ K [r1 r2 t]``.
-2. Intrinsics: ``B = K^-T K^-1`` is symmetric and positive definite, and the
-   orthonormality of ``r1, r2`` gives two linear equations per view,
-   ``h1^T B h2 = 0`` and ``h1^T B h1 = h2^T B h2`` (Zhang's eq. 3-4), in the
-   six entries ``b = (B11, B12, B22, B13, B23, B33)``. ``b`` is the null
-   vector of the stacked system (SVD), ``K^-1`` the Cholesky factor of
-   ``B`` (``B = U^T U``, ``U`` upper triangular). Options remove unknowns:
-   zero skew (``B12 = 0``), a known aspect ratio ``a = fy / fx``
-   (``B22 = B11 / a^2``), a known principal point (``B13 = B23 = 0`` once the
-   homographies are shifted to it). The homographies are first mapped to
-   coordinates centred on the image and scaled by its size, so the system is
-   well conditioned.
-3. Poses: ``[r1 r2 t] = K^-1 H / lambda`` with ``lambda = (|K^-1 h1| + |K^-1 h2|) / 2``
-   and the sign that puts the board in front of the camera; ``[r1 r2 r1 x r2]``
-   is projected onto the nearest rotation. They are returned as
-   ``cam_from_target`` (``p_cam = R p_target + t``).
-4. Radial distortion: with ``K`` and the poses, the ideal pixels ``u`` of the
-   corners give the observed ones as ``u_obs - u = (u - c) (k1 r^2 + k2 r^4 + ...)``
-   (Zhang's eq. 13), linear least squares in the ``k``. Optionally
-   (``refinements``) the observed pixels are undistorted with that estimate
-   and steps 1-4 repeat.
-
-Fisheye cameras (:func:`initialize_fisheye`): no homography holds through a
-fisheye lens, so for a focal length ``f`` the pixels are turned into rays of
-the equidistant model (``theta = r / f``, principal point at the image
-centre unless given), a homography from the board plane to those rays is
-fitted per view (``ray x H p = 0``, a DLT that takes rays beyond 90 degrees),
-its pose is extracted as in step 3, and the reprojection error through the
-equidistant model is the cost of ``f``. A search over ``f`` (a grid over half
-diagonal fields of view from 10 to 150 degrees, then golden-section
-refinement) gives the focal length without a user guess; ``k1, k2`` of
-``theta_d = theta (1 + k1 theta^2 + k2 theta^4 + ...)`` follow by linear least squares.
-
-Degenerate views are a result, not an exception: ``success=False`` with a
-``reason`` for views whose points are collinear (no homography), too few
-views for the unknowns, or views that do not determine the intrinsics (all
-fronto-parallel, or identical).
+See docs/calibration.md, "Closed-form starting points".
 """
 
 from __future__ import annotations
@@ -611,11 +577,11 @@ def initialize_fisheye(
 
     Notes
     -----
-    The equidistant cost of a focal length (module docstring) is smooth and
-    has one minimum near the true focal length for the lenses the model
-    serves, so a coarse grid brackets it and golden-section search refines
-    it; this replaces the user guess that ``cv2.fisheye.calibrate`` needs on
-    wide-angle lenses.
+    The equidistant cost of a focal length (docs/calibration.md, "Closed-form
+    starting points") is smooth and has one minimum near the true focal
+    length for the lenses the model serves, so a coarse grid brackets it and
+    golden-section search refines it; this replaces the user guess that
+    ``cv2.fisheye.calibrate`` needs on wide-angle lenses.
     """
     points, observed = check_views(points_target, pixels, check_finite=check_finite)
     size, aspect_ratio, principal_point = _check_options(

@@ -1,27 +1,14 @@
 """Stereo calibration and rectification: ``calibrate_stereo``, ``stereo_rectify``.
 
-The problem (OpenCV's ``stereoCalibrate``): two cameras see the same target
-views. Over the relative pose ``S = cam2_from_cam1`` and one pose ``T_v =
-cam1_from_target`` per view (and, optionally, both cameras' intrinsics),
-minimize the reprojection error in both cameras
+Minimizes over ``S = cam2_from_cam1`` and one ``T_v = cam1_from_target`` per view (and
+optionally both cameras' intrinsics), as OpenCV's ``stereoCalibrate``,
 
-    sum over v, n of |project1(T_v X_n) - u1_vn|^2 + |project2(S T_v X_n) - u2_vn|^2.
+    sum over v, n of |project1(T_v X_n) - u1_vn|^2 + |project2(S T_v X_n) - u2_vn|^2
 
-- Start: each camera's views are posed with its intrinsics fixed
-  (:func:`~camgeo.calibration.calibrate_camera` with every parameter held),
-  the per-view relative poses ``T2_v T1_v^-1`` are averaged (rotation: the
-  chordal mean, the SVD projection of the summed matrices onto SO(3);
-  translation: the mean).
-- Refinement: ``camgeo.optim.solve_least_squares`` with an ``SE3`` block for
-  ``S``, an ``SE3`` family for the ``T_v`` (left updates ``T <- exp(delta) T``)
-  and two residual groups with the models' analytic Jacobians
-  (``project_with_jacobians``): with ``p1 = T_v X`` and ``p2 = S p1``,
-  ``d p1 / d delta_v = [I | -hat(p1)]``, ``d p2 / d delta_S = [I | -hat(p2)]``
-  and ``d p2 / d delta_v = R_S [I | -hat(p1)]``.
-- Rectification (Bouguet): each camera turns by half the relative rotation so
-  that the two frames are parallel, then both by the rotation taking the
-  baseline onto the x axis; the new pinhole cameras share ``f``, ``cx``,
-  ``cy``, so that a point has the same row in both rectified images.
+from the chordal mean of the per-view relative poses, by ``camgeo.optim``. Rectification
+is Bouguet's: both rectified pinhole cameras share ``f``, ``cx``, ``cy`` and the rows.
+
+See docs/calibration.md, "Stereo calibration and rectification".
 """
 
 from __future__ import annotations

@@ -1,36 +1,13 @@
 """Calibration targets: a chessboard and a ChArUco board, their corners and printable images.
 
-The target frame (both boards): the board lies in the plane z = 0, x runs
-along the rows of the printed image (to the right), y down its columns, so
-that z points into the board, away from a camera that faces it (a camera
-looking straight at the printed board has ``cam_from_target`` close to the
-identity rotation, as in OpenCV). Lengths are in the unit of
-``square_size``; :meth:`render` and :meth:`save_png` read it as metres to
-print at a given DPI.
+The board lies in the target plane z = 0, x to the right along its rows and y down its
+columns (z into the board), in the unit of ``square_size``. :class:`Chessboard` corner
+``k = row * cols + col`` lies at ``(col, row, 0) * square_size``, from the top-left
+inner corner (OpenCV's object points); :class:`CharucoBoard` numbers corners as
+OpenCV's ChArUco ids, from the board's outer top-left corner. Both render into a
+:class:`TargetImage` that knows ``img_from_target``.
 
-- :class:`Chessboard`: ``inner_corners = (cols, rows)`` corners where four
-  squares meet, ``(cols + 1) x (rows + 1)`` squares. Corner id
-  ``k = row * cols + col`` lies at ``(col, row, 0) * square_size``: the origin
-  is the top-left inner corner (OpenCV's object points for
-  ``findChessboardCorners``). The square diagonally outside the origin is
-  black, so square ``(i, j)`` (the one between corners ``(i, j)`` and
-  ``(i + 1, j + 1)``, ``-1 <= i <= cols - 1``) is black where ``i + j`` is even.
-  Where ``cols + rows`` is odd a half turn of the board changes that colour,
-  and :func:`~camgeo.calibration.detect_corners` uses it to give every corner
-  the same id in every view; boards with ``cols + rows`` even look the same
-  after a half turn, and their ids are defined only up to it.
-- :class:`CharucoBoard`: ``squares = (cols, rows)`` squares with ArUco markers
-  in the white ones (OpenCV's ``cv2.aruco.CharucoBoard``). Corner id ``k``
-  (OpenCV's ChArUco id) is the inner corner ``(k % (cols - 1) + 1,
-  k // (cols - 1) + 1) * square_size``: the origin is the board's outer
-  top-left corner, as in OpenCV. The markers identify every corner, so ids
-  are stable and partly visible boards work.
-
-Both give ``points_target`` (N, 3) and ``ids`` (N,), and render themselves
-(:meth:`render`) into a :class:`TargetImage` that knows where every corner
-lies in it (``img_from_target``), in camgeo's pixel convention: integer
-coordinates are pixel centres, so the edge between pixel columns ``i - 1``
-and ``i`` is at ``u = i - 0.5``.
+See docs/calibration.md, "Calibration targets" (colours, ids, half turns).
 """
 
 from __future__ import annotations
@@ -306,8 +283,9 @@ class Chessboard(_Target):
     Notes
     -----
     Corner id ``k = row * cols + col`` is at ``(col, row, 0) * square_size``
-    (module docstring). Choose ``cols + rows`` odd (9 x 6, 8 x 5) for ids that
-    do not depend on the view: such a board changes colour under a half turn.
+    (docs/calibration.md, "Calibration targets"). Choose ``cols + rows`` odd
+    (9 x 6, 8 x 5) for ids that do not depend on the view: such a board
+    changes colour under a half turn.
 
     Examples
     --------
@@ -403,7 +381,7 @@ class CharucoBoard(_Target):
     -----
     Corner id ``k`` (OpenCV's ChArUco id) is at ``(k % (cols - 1) + 1,
     k // (cols - 1) + 1, 0) * square_size``; the origin is the outer
-    top-left corner of the board (module docstring).
+    top-left corner of the board (docs/calibration.md, "Calibration targets").
 
     Examples
     --------

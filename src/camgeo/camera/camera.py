@@ -1,32 +1,13 @@
 """A camera: a :class:`CameraModel` (intrinsics), its extrinsics ``cam_from_world`` and a size.
 
-Spaces (DESIGN's table)::
+``Camera.project(points_world)`` is ``model.project(cam_from_world.apply(points_world))``;
+``Camera.backproject(pixels)`` gives rays in the world (origins at the camera centre,
+unit directions). Integer pixel coordinates are pixel centres. :meth:`Camera.scaled` and
+:meth:`Camera.cropped` follow the pixel-centre rule. ``Camera(model, cam_from_world,
+image_size)`` is the fast path and checks types and shapes only; :func:`create_camera`
+validates every value and names the argument that is wrong.
 
-    Camera.project(points_world)       world points        -> pixels, valid mask
-    Camera.backproject(pixels)         pixels              -> rays in the world (origins,
-                                                              unit directions), valid mask
-    undistort_pixels(pixels, camera)   pixels              -> points on the normalized
-                                                              plane z = 1, valid mask
-
-``project`` is ``model.project(cam_from_world.apply(points_world))``;
-``backproject`` rotates the model's unit rays into the world with
-``world_from_cam`` and starts them at the camera centre.
-
-Pixel convention (camgeo's and OpenCV's): integer coordinates are pixel
-centres, (0, 0) is the centre of the top-left pixel, and an image of
-``(width, height)`` covers ``[-0.5, width - 0.5) x [-0.5, height - 0.5)``.
-Resizing an image by ``s`` maps that extent onto the new one, so a point at
-pixel ``u`` moves to ``u' = (u + 0.5) s - 0.5``; with ``u = fx xd + skew yd + cx``
-this gives ``fx' = s fx``, ``skew' = s skew`` and ``cx' = (cx + 0.5) s - 0.5``,
-while the distortion coefficients, which act on normalized coordinates,
-do not change (:meth:`Camera.scaled`). Cropping at ``(x0, y0)`` moves pixel
-``(x0, y0)`` to ``(0, 0)``: ``cx' = cx - x0`` (:meth:`Camera.cropped`).
-
-Two ways to build a camera, after DESIGN's bad-input policy: direct
-construction ``Camera(model, cam_from_world, image_size)`` is the fast path
-and checks types and shapes only; :func:`create_camera` (and the ``from_*``
-constructors, which use it) validates every value it is given and names the
-argument that is wrong.
+See docs/cameras.md, "The Camera class", and "The spaces".
 """
 
 from __future__ import annotations

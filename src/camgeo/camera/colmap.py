@@ -1,36 +1,12 @@
 """COLMAP's camera models where they coincide with camgeo's, and their parameter lists.
 
-COLMAP (``src/colmap/sensor/models.h``) names each camera model and stores its
-parameters as one flat list. Seven of them are camgeo models with some
-parameters tied or zero:
+Seven of COLMAP's models (``src/colmap/sensor/models.h``) are camgeo models with some
+parameters tied or zero: SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL, OPENCV and
+FULL_OPENCV are ``pinhole``, OPENCV_FISHEYE is ``kannala_brandt``. COLMAP puts the centre
+of the top-left pixel at (0.5, 0.5), camgeo at (0, 0): ``cx_camgeo = cx_colmap - 0.5``
+(and ``cy``), which the conversions here apply in both directions.
 
-================  ==========================================  ============================
-COLMAP name       COLMAP parameters                           camgeo model
-================  ==========================================  ============================
-SIMPLE_PINHOLE    f, cx, cy                                   ``pinhole``, fx = fy = f
-PINHOLE           fx, fy, cx, cy                              ``pinhole``
-SIMPLE_RADIAL     f, cx, cy, k                                ``pinhole``, k1 = k, fx = fy
-RADIAL            f, cx, cy, k1, k2                           ``pinhole``, k1, k2, fx = fy
-OPENCV            fx, fy, cx, cy, k1, k2, p1, p2              ``pinhole``, 4 coefficients
-OPENCV_FISHEYE    fx, fy, cx, cy, k1, k2, k3, k4              ``kannala_brandt``
-FULL_OPENCV       fx, fy, cx, cy, k1, k2, p1, p2, k3, k4,     ``pinhole``, 8 coefficients
-                  k5, k6
-================  ==========================================  ============================
-
-The formulas are OpenCV's (``tests/reference/test_pycolmap_cameras.py``
-checks each against ``pycolmap.Camera.img_from_cam`` and ``cam_from_img``).
-COLMAP's other models (FOV, the thin-prism and radial fisheyes, ...) have no
-camgeo counterpart yet. COLMAP projects only points in front of the plane
-z = 0 (it divides by z first); camgeo's fisheye also sees past 90 degrees,
-so an OPENCV_FISHEYE camera projects such points in camgeo where COLMAP
-refuses them, and both agree wherever COLMAP answers.
-
-The pixel convention differs by half a pixel. COLMAP puts the centre of the
-top-left pixel at (0.5, 0.5) (its pixel (0, 0) is that pixel's corner);
-camgeo puts it at (0, 0). The same lens therefore has
-``cx_camgeo = cx_colmap - 0.5`` and ``cy_camgeo = cy_colmap - 0.5``, and a
-pixel ``u_camgeo = u_colmap - 0.5``; the conversions below apply that shift
-in both directions.
+See docs/cameras.md, "COLMAP's camera models" (the table and the differences).
 """
 
 from __future__ import annotations

@@ -1,26 +1,16 @@
 """The interface every camera model implements: rays in the camera frame <-> pixels.
 
-How to add a camera model (the recipe, after COLMAP's ``sensor/models.h``):
+How to add a camera model (after COLMAP's ``sensor/models.h``):
 
-1. Write ``camera/models/<name>.py`` with a subclass of :class:`CameraModel`:
-   its ``name`` (the registry key), ``param_names_for(...)``, and the hooks
-   ``_project``, ``_project_jacobians``, ``_unproject``, ``_distort`` and
-   ``_undistort`` on validated arrays (one namespace, params already shaped
-   to broadcast against the points). Open the file with the equations and
-   the reference, as the solvers do.
-2. Decorate the class with ``@register_model`` (``camera/registry.py``) and
-   add its COLMAP name, if it has one, to ``camera/colmap.py``.
-3. Add it to the parametrized model tests (``tests/camera/test_models.py``
-   cover every registered model: round trips, Jacobians against finite
-   differences, backends, bad input) and to ``benchmarks/bench_cameras.py``.
+1. Write ``camera/models/<name>.py``: a :class:`CameraModel` subclass with ``name``,
+   ``param_names_for(...)`` and the hooks ``_project``, ``_project_jacobians``,
+   ``_unproject``, ``_distort``, ``_undistort``; open it with the equations and the reference.
+2. Decorate it with ``@register_model`` and add its COLMAP name to ``camera/colmap.py``.
+3. Add it to ``tests/camera/test_models.py`` and ``benchmarks/bench_cameras.py``.
 4. Add its row to the model table of ``docs/cameras.md``.
 
-Spaces (DESIGN's table): ``points_cam`` are 3D points in the OpenCV camera
-frame (x right, y down, z forward); ``rays_cam`` are unit vectors in it;
-the *normalized plane* is z = 1 (``x / z, y / z``); *distorted normalized*
-coordinates are where the lens moves a normalized point before the
-intrinsic matrix maps it to pixels; pixels follow camgeo's convention
-(integer coordinates at pixel centres, (0, 0) the centre of the top-left pixel).
+The spaces (``points_cam``, ``rays_cam``, the normalized plane, pixels) are in
+docs/cameras.md, "The spaces"; the recipe in full in "Adding a camera model".
 """
 
 from __future__ import annotations

@@ -1,8 +1,6 @@
 """The ``camgeo`` command: argument parsing, the subcommand registry, error reporting.
 
 Not here: the work itself, which lives in the library (each subcommand only calls it and prints).
-Each subcommand is one module of this package, registered in ``COMMANDS`` below.
-
 To add a subcommand (``camgeo calibrate``, say):
 
 1. write ``cli/calibrate.py`` with ``HELP`` (one line), ``add_arguments(parser)``
@@ -11,9 +9,8 @@ To add a subcommand (``camgeo calibrate``, say):
 2. add ``"calibrate"`` to ``COMMANDS``;
 3. test it in ``tests/test_cli.py`` through ``main([...])``.
 
-Errors are one line on stderr, ``camgeo: error: <message>``: exit 2 for a
-usage error (argparse), 1 for a ValueError, TypeError or OSError raised by
-the library (``--debug`` shows the traceback instead), 130 on Ctrl-C.
+Errors are one line on stderr, ``camgeo: error: <message>``: exit 2 for a usage error,
+1 for a ValueError, TypeError or OSError (``--debug`` shows the traceback), 130 on Ctrl-C.
 """
 
 from __future__ import annotations

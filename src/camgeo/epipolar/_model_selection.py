@@ -1,50 +1,13 @@
 """Two-view model selection: does a homography or a rotation explain what E or F explains?
 
-A planar scene or a pure rotation leaves the fundamental matrix undetermined
-(a one-parameter family of F fits it), and a pure rotation leaves the
-translation of E undetermined. The data then fits a model of lower dimension
-(a homography, a rotation) about as well as it fits E or F. Which one to
-believe is a model selection problem, decided here with Torr's GRIC
-(Geometric Robust Information Criterion: P. Torr, "An assessment of
-information criteria for motion model selection", CVPR 1997; "Geometric
-motion segmentation and model selection", Phil. Trans. R. Soc. A 1998), as
-in Pollefeys' and ORB-SLAM's initializers::
+A planar scene or a pure rotation leaves F undetermined, and a pure rotation the
+translation of E; the data then fits a model of lower dimension about as well. The
+choice is Torr's GRIC (P. Torr, "An assessment of information criteria for motion model
+selection", CVPR 1997), as in Pollefeys' and ORB-SLAM's initializers::
 
     GRIC = sum_i min(e_i^2 / sigma^2, lambda3 (r - d)) + lambda1 d n + lambda2 k
 
-with r = 4 (a correspondence is a point of R^4), d the dimension of the
-model's manifold (3 for E and F, 2 for a homography or a rotation), k its
-number of parameters (F 7, E 5, H 8, a rotation 3), n the number of pairs,
-``lambda2 = log(r n)``, ``lambda3 = 2``, and ``e_i`` the distance of pair i to
-the manifold (the Sampson distance in R^4, of ``x2^T F x1 = 0`` and of
-``x2 ~ H x1``). The model of least GRIC wins.
-
-``lambda1``, the cost of one more dimension per point, is Torr's ``log r =
-1.39`` between E or F and a homography, and 2 (Kanatani's geometric AIC,
-"Geometric information criterion for model selection", IJCV 1998) between E
-and a rotation (and between E, a rotation and a homography when E is compared
-with both): a pure rotation seen in a field of
-view of 30 degrees is nearly degenerate for E in one more way (a rotation
-about an axis in the image plane looks like a translation along it), so E
-fits the noise of a rotation with residuals about half of sigma^2 chi^2(1),
-and with ``log r`` a rotation lost to E in 10 of 18 sweeps (0.3-1 px noise);
-with 2 it lost none, and a 0.3-unit baseline at depth 4.5-7.5 was still
-found in all 18. With 2 between F and a homography, a low-parallax pair of
-ORB matches (93 F inliers, 29 homography inliers at 1 px) read as planar:
-there Torr's value holds.
-
-Why GRIC rather than the fraction of the inliers a homography explains at the
-threshold (what camgeo did before: right at 0.2 px of noise, wrong at 0.35 px
-with a 1 px threshold): it compares the residuals of the two models with
-each other, in units of the noise, so it holds at any noise level; and its
-cap makes outliers cost each model a bounded amount.
-
-The noise ``sigma`` is estimated from the residuals of the general model
-(E or F) on the pairs within 3 thresholds of it, whose squared Sampson
-distances are ``sigma^2 chi^2(1)`` truncated at (3 t)^2: the median of a
-truncated chi-square fixes ``sigma`` (bisection), so that a noise level near
-the threshold is not under-estimated. Every GRIC is computed on those same
-pairs.
+See docs/solvers.md, "Two-view model selection (GRIC)".
 """
 
 from __future__ import annotations
@@ -70,7 +33,8 @@ SUPPORT = 3.0
 # Torr's constants: lambda3 caps an outlier's cost at lambda3 (r - d).
 _R = 4
 _LAMBDA3 = 2.0
-#: lambda1 of the comparison of E with a rotation (see the module docstring).
+#: lambda1 of the comparison of E with a rotation
+#: (docs/solvers.md, "Two-view model selection (GRIC)").
 LAMBDA1_ROTATION = 2.0
 
 

@@ -1,26 +1,13 @@
 """The two-view estimators of the RANSAC engine: fundamental, essential, homography.
 
-Each follows :class:`camgeo.robust.Estimator`: vectorized minimal solvers in
-``solve``, squared residuals in pixels in ``squared_errors``, a least-squares
-refit in ``refine`` (the engine's local optimization) and the chance inlier
-probability for the engine's test against chance.
+Each follows :class:`camgeo.robust.Estimator`: vectorized minimal solvers in ``solve``,
+squared residuals in pixels in ``squared_errors``, a least-squares refit in ``refine`` and
+the chance inlier probability. :class:`FundamentalEstimator`: Hartley-normalized pixels,
+7-point samples, Sampson distance. :class:`EssentialEstimator`: unit rays of any camera
+model, 5-point samples, the ray-space Sampson error scaled to pixels.
+:class:`HomographyEstimator`: 4-point DLT samples, the transfer error in image 2.
 
-- :class:`FundamentalEstimator`: pixels, Hartley-normalized once; 7-point
-  samples; the squared Sampson distance in pixels; the normalized 8-point on
-  inliers.
-- :class:`EssentialEstimator`: unit rays of any camera model; 5-point
-  samples; the ray-space Sampson error (tangent-plane gradient) times the
-  mean focal length squared, so that the threshold is in pixels; the linear
-  8-point on rays projected onto the essential manifold on inliers.
-- :class:`HomographyEstimator`: pixels; the foundation's batched normalized
-  DLT on 4-point samples; the squared transfer error in image 2.
-
-Each also has the engine's optional ``score`` (inlier counts and MSAC costs
-without the models x points array). The estimators run on the compiled
-kernels of ``camgeo._core.epipolar`` (C++, ``cpp/epipolar/``: the 5-, 7- and
-4-point solvers, the scores and errors, the least-squares refits, the
-Levenberg-Marquardt loop); the vectorized code above stays the reference, and
-``with camgeo._compiled.references():`` runs it (the tests compare the two).
+See docs/solvers.md, "The two-view estimators".
 """
 
 from __future__ import annotations

@@ -1,24 +1,13 @@
 """Warping a view into another camera with a depth map: inverse (sampling) and forward (splatting).
 
-Lives here: :func:`warp_inverse`, the view synthesis that self-supervised depth
-and ego-motion training uses, and :func:`warp_forward`, its z-buffered
-splatting counterpart. Sampling itself is ``sampling.py``; the 2D warps by a
-3x3 transform are ``warp2d.py``; the photometric loss is ``losses.py``.
+Lives here: :func:`warp_inverse` (the view synthesis of self-supervised depth and
+ego-motion training) and :func:`warp_forward`, its z-buffered splatting counterpart. For
+every destination pixel ``p_dst`` with depth ``d``, the inverse warp unprojects
+``p_dst`` through ``camera_dst``, scales the ray to ``d``, moves it by ``src_from_dst`` and
+samples ``image_src`` where ``camera_src`` projects it. Sampling is ``sampling.py``, the
+2D warps ``warp2d.py``, the photometric loss ``losses.py``.
 
-The inverse warp, for every destination pixel ``p_dst`` with depth ``d``::
-
-    ray_dst  = camera_dst.model.unproject(p_dst)              unit ray, destination frame
-    X_dst    = d * ray_dst / ray_dst.z    (depth_kind="z")     or  d * ray_dst  ("range")
-    X_src    = src_from_dst.apply(X_dst)
-    p_src    = camera_src.model.project(X_src)                 distortion, fisheye included
-    warped[p_dst] = sample(image_src, p_src)                   nearest or bilinear
-
-Conventions (DESIGN): pixels are ``(x, y)`` = (column, row) with integer
-coordinates at pixel centres and ``(0, 0)`` the centre of the top-left pixel;
-image sizes are ``(width, height)``; camera frames are OpenCV's (x right,
-y down, z forward); ``src_from_dst`` maps destination-frame points into the
-source frame. NumPy images are ``(H, W)`` or ``(H, W, C)``, torch images
-``(..., C, H, W)``.
+See docs/warping.md, "The depth warps, step by step".
 """
 
 from __future__ import annotations

@@ -1,20 +1,13 @@
 """Sampling an image at (sub)pixel coordinates: nearest and bilinear, three border rules.
 
-Lives here: :func:`sample_image` and the machinery the warps share with it
-(image layouts, the exact bilinear and nearest kernels, the ``cv2.remap``
-fast path). The warps themselves live in ``warp2d.py``.
+Lives here: :func:`sample_image` and the machinery the warps share with it (image
+layouts, the exact bilinear and nearest kernels, the ``cv2.remap`` fast path). The warps
+live in ``warp2d.py``. Pixels are ``(x, y)``, integers at pixel centres, ``(0, 0)`` the
+centre of the top-left pixel (docs/conventions.md, "Pixels and images"). One array-API
+implementation serves NumPy and torch (differentiable); NumPy takes ``cv2.remap`` where
+it applies, held to the exact kernel by the tests.
 
-Conventions (docs/conventions.md, "Pixels and images"): pixels are ``(x, y)``, ``x`` the column to
-the right, ``y`` the row downwards, integer coordinates at pixel centres and
-``(0, 0)`` the centre of the top-left pixel. The image covers the closed box
-``[-0.5, W - 0.5] x [-0.5, H - 0.5]``, the union of its pixel squares.
-
-One implementation serves NumPy and torch (array API): the exact bilinear is
-a gather of the four neighbours weighted in floating point, differentiable in
-torch with respect to the image and the coordinates. NumPy images take
-OpenCV's ``remap`` as a fast kernel where it applies; the exact kernel stays
-the reference and the tests hold the two together (``tests/reference/
-test_opencv_remap.py``).
+See docs/warping.md, "Sampling an image".
 """
 
 from __future__ import annotations

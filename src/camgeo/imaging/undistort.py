@@ -1,46 +1,15 @@
 """Undistorting images and resampling them as seen by other (virtual) cameras.
 
-Lives here: :func:`undistortion_maps` (the map from every pixel of a new
-camera to the source pixel that sees the same ray), :class:`UndistortionMaps`
-(computed once, applied to every frame of a video), :func:`apply_maps`,
-:func:`undistort_image` and :func:`optimal_new_camera` (OpenCV's ``alpha``
-and its fisheye ``balance``). Virtual cameras over a ground plane live in
-``virtual.py``; sampling itself in ``sampling.py``.
+Lives here: :func:`undistortion_maps`, :class:`UndistortionMaps`, :func:`apply_maps`,
+:func:`undistort_image` and :func:`optimal_new_camera` (OpenCV's ``alpha`` and its
+fisheye ``balance``). Virtual cameras over a ground plane live in ``virtual.py``;
+sampling itself in ``sampling.py``. For each pixel ``p_new`` of the new camera::
 
-The map, for each pixel ``p_new`` of the new camera (any model)::
-
-    ray_new, ok_new = new_camera.model.unproject(p_new)      new camera frame
-    ray_src = src_cam_from_new_cam @ ray_new                 rotated (optional)
-    p_src, ok_src = camera.model.project(ray_src)            source pixel
+    ray_new, ok_new = new_camera.model.unproject(p_new)
+    p_src, ok_src = camera.model.project(src_cam_from_new_cam @ ray_new)
     valid = ok_new & ok_src
 
-so a pinhole new camera undistorts a pinhole or fisheye source, a fisheye new
-camera re-distorts, and a rotation turns the virtual camera about the
-source's centre (a pure rotation: a translation would need depth). An output
-pixel is invalid where its ray has no source pixel: outside the source's
-field of view (behind a pinhole, past a fisheye's ``max_angle``) or past the
-fold of either lens (where the distortion is not invertible). Invalid pixels
-take ``fill``, never a wrong pixel: OpenCV evaluates its polynomial there
-anyway and shows content folded back from elsewhere in the image.
-
-Conventions: pixels are ``(x, y)`` = (column, row) with integer coordinates
-at pixel centres and ``(0, 0)`` the centre of the top-left pixel; sizes are
-``(width, height)``; camera frames are OpenCV's (x right, y down, z forward).
-``src_cam_from_new_cam`` maps directions in the new camera's frame to the
-source camera's frame, ``ray_src = R @ ray_new`` (OpenCV's
-``initUndistortRectifyMap`` takes the inverse, ``R = new_cam_from_src_cam``).
-The cameras' poses play no part: the rotation between them is given
-explicitly (``camera.cam_from_world @ new_camera.world_from_cam`` when both
-poses are known and share a centre).
-
-Speed. For an undistorted pinhole new camera (what undistortion asks for)
-and a NumPy source with OpenCV's distortion or the fisheye model, the map is
-computed by a compiled kernel (C++, ``cpp/imaging/undistortion_maps.cpp``, its
-rows split across ``camgeo.set_num_threads`` threads) that needs no Newton
-iteration: the new camera's rays are ``K'^-1 [u, v, 1]``, a separable grid
-without a rotation, and each costs one forward projection through the source
-lens. Every other case runs the array-API reference above (NumPy or torch,
-differentiable in torch), which the tests hold the kernel to.
+See docs/cameras.md, "Undistortion maps".
 """
 
 from __future__ import annotations
@@ -98,7 +67,7 @@ class UndistortionMaps:
       torch cameras hold ``pixels`` (height, width, 2) in the cameras' dtype
       and device, differentiable with respect to their parameters;
     - ``valid`` (height, width) bool: the output pixel's ray has a source
-      pixel (inside both models' valid regions; see the module docstring).
+      pixel (inside both models' valid regions; see docs/cameras.md, "Undistortion maps").
       Invalid entries point far outside the source image;
     - ``in_image`` (height, width) bool: valid, and the source pixel lies in
       the source image box ``-0.5 <= x <= W - 0.5``, ``-0.5 <= y <= H - 0.5``

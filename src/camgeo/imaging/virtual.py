@@ -1,30 +1,12 @@
 """Virtual cameras over a ground plane: a bird's-eye view, by rotation or by a plane homography.
 
-Lives here: :func:`top_down_camera` (a pinhole camera at the source camera's
-centre looking straight down, whose image is a metric map of the plane; with
-:func:`~camgeo.imaging.undistortion_maps` and the rotation between the two it
-resamples any camera's image, distortion included) and
-:func:`ground_plane_homography` (the homography from an undistorted pinhole
-image to the same metric map, for :func:`~camgeo.imaging.warp_image_inverse`).
-Undistortion maps live in ``undistort.py``; the transforms in ``camgeo.homogeneous``.
+Lives here: :func:`top_down_camera` (a pinhole camera at the source camera's centre
+looking straight down, whose image is a metric map of the plane) and
+:func:`ground_plane_homography` (the homography from an undistorted pinhole image to the
+same map). ``plane_from_world`` puts the plane at ``z = 0``; the map covers ``extent`` at
+``pixels_per_meter``, north up. Undistortion maps live in ``undistort.py``.
 
-The plane and the map. ``plane_from_world`` maps world coordinates to the
-plane's frame, in which the plane is ``z = 0`` and ``+z`` points to the side
-it is seen from (up, for the ground: the default, identity, is the world's
-``z = 0`` with ``z`` up). The map covers ``extent = (x_min, x_max, y_min,
-y_max)`` of the plane at ``pixels_per_meter`` (pixels per unit of length of
-the world: metres if it is in metres), north up: its columns run along
-``+x``, its rows along ``-y``, so that a map pixel ``(u, v)`` (integer at
-pixel centres) shows the plane point::
-
-    x = x_min + (u + 0.5) / pixels_per_meter,    y = y_max - (v + 0.5) / pixels_per_meter
-
-(``map_from_plane``, an affine map). A camera looking straight down
-(``-z``), with ``x`` along ``+x`` and ``y`` along ``-y`` (a right-handed
-frame: the OpenCV camera frame seen from above), sees the plane as a
-similarity: a pinhole with ``f = pixels_per_meter * height`` at ``height``
-above the plane, its principal point at the map pixel below its centre, has
-exactly the map as its image (:func:`top_down_camera`).
+See docs/cameras.md, "Virtual cameras over a ground plane".
 """
 
 from __future__ import annotations
@@ -155,8 +137,8 @@ def top_down_camera(
     """A virtual pinhole camera at ``camera``'s centre looking straight down at the plane.
 
     Its image is the metric map of ``extent`` at ``pixels_per_meter`` (see
-    the module docstring): the plane point ``(x, y)`` appears at map pixel
-    ``((x - x_min) ppm - 0.5, (y_max - y) ppm - 0.5)``. Resample any
+    docs/cameras.md, "Virtual cameras over a ground plane"): the plane point
+    ``(x, y)`` appears at map pixel ``((x - x_min) ppm - 0.5, (y_max - y) ppm - 0.5)``. Resample any
     camera's image as it sees it with a rotation only::
 
         virtual = top_down_camera(camera, pixels_per_meter=20.0, extent=(-5, 5, 0, 20))

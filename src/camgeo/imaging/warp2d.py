@@ -1,22 +1,12 @@
 """Warping an image by a 3x3 transform: inverse (sampling, no holes) and forward (splatting).
 
-Lives here: :func:`warp_image_inverse` and :func:`warp_image_forward`. The
-transforms come from ``camgeo.homogeneous`` (``rotation_2d``,
-``translation_2d``, ``scaling_2d``, ``similarity_2d``, ``homography_dlt``) or
-anywhere else; sampling itself is ``sampling.py``.
+Lives here: :func:`warp_image_inverse` and :func:`warp_image_forward`; the transforms come
+from ``camgeo.homogeneous`` or anywhere else, sampling from ``sampling.py``.
+``dst_from_src`` maps homogeneous source pixels to destination pixels,
+``p_dst ~ dst_from_src @ p_src`` (``cv2.warpPerspective`` without ``WARP_INVERSE_MAP``).
+Pixels are ``(x, y)`` = (column, row), integers at pixel centres; sizes ``(width, height)``.
 
-Convention: ``dst_from_src`` maps homogeneous pixel coordinates of the source
-image to those of the destination, ``p_dst ~ dst_from_src @ p_src`` (the
-direction ``cv2.warpPerspective`` takes without ``WARP_INVERSE_MAP``). Pixels
-are ``(x, y)`` = (column, row) with integer coordinates at pixel centres and
-``(0, 0)`` the centre of the top-left pixel; sizes are ``(width, height)``.
-
-The inverse warp visits every destination pixel, maps it back with
-``src_from_dst = inv(dst_from_src)`` and samples the source there: every
-destination pixel gets a value (or the border rule), so no holes. The
-forward warp visits every source pixel and splats it into the destination:
-where the transform magnifies, destination pixels that no source pixel
-reaches stay empty, and the weight it returns shows them.
+See docs/warping.md, "Warping by a 3x3 transform" (inverse against forward).
 """
 
 from __future__ import annotations

@@ -1,38 +1,12 @@
 """Bundle Adjustment in the Large (BAL) problem files, read into and written from a Reconstruction.
 
-The format (Agarwal, Snavely, Seitz, Szeliski, "Bundle Adjustment in the
-Large", ECCV 2010; https://grail.cs.washington.edu/projects/bal/) is plain
-text, whitespace separated::
+The format: Agarwal, Snavely, Seitz, Szeliski, "Bundle Adjustment in the Large", ECCV
+2010 (plain text: counts, observations, 9 numbers per camera, 3 per point). BAL's camera
+looks down its -z axis with ``p = -P.xy / P.z`` and the pixel ``f (1 + k1 |p|^2 + k2 |p|^4) p``
+about the image centre, y up; reading converts to camgeo's camera axes and pixels,
+writing back.
 
-    <num_cameras> <num_points> <num_observations>
-    <camera_index> <point_index> <x> <y>        num_observations lines
-    <rx> <ry> <rz> <tx> <ty> <tz> <f> <k1> <k2>  per camera (one number a line)
-    <X> <Y> <Z>                                  per point (one number a line)
-
-BAL's camera: ``P = R(r) X + t`` (``R`` from the rotation vector ``r``), the
-camera looks down its -z axis, ``p = -P.xy / P.z``, and the pixel is
-``f (1 + k1 |p|^2 + k2 |p|^4) p`` with its origin at the image centre and y
-up; the image size is not stored.
-
-Conversion to camgeo's conventions (on reading; the inverse on writing):
-
-- ``cam_from_world = diag(1, -1, -1) @ (R, t)``: OpenCV's camera axes (x right,
-  y down, z forward) are BAL's with y and z flipped, so a point in front of a
-  BAL camera (``P.z < 0``) has ``z > 0``;
-- the intrinsics are a pinhole model with ``fx = fy = f``, ``cx = cy = 0``
-  and OpenCV's coefficients ``(k1, k2, 0, 0)``, ``image_size=None``;
-- the pixels are ``(u, v) = (x, -y)``.
-
-With these, camgeo's projection equals BAL's formula with v negated
-(``tests/io/test_bal.py`` checks it on the real files). A camera that BAL
-cannot represent (another model, ``fx != fy``, a principal point other than
-``(0, 0)``, non-zero ``p1, p2, k3, ...`` or skew) is refused on writing;
-image sizes, colors and image names are not stored by the format.
-
-Reading tokenizes the whole file at once (NumPy parses the numbers); a
-malformed file raises a ValueError that names the file, the line and the field.
-Writing goes through :func:`camgeo.io.atomic_write` with every number written
-exactly (Python's shortest round-trip representation).
+See docs/files.md, "BAL problem files" (the conversion, term by term).
 """
 
 from __future__ import annotations

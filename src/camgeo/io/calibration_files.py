@@ -1,58 +1,12 @@
 """Calibration files: a :class:`Camera` saved in OpenCV's FileStorage layout or in JSON.
 
-The format follows the file's suffix:
+The format follows the suffix: ``.yml``, ``.yaml`` and ``.xml`` are OpenCV's
+FileStorage layout (what ``cv2.FileStorage`` and OpenCV's calibration samples write, so
+each reads the other's files); ``.json`` is camgeo's layout (the model's registry name
+and its named parameters). Doubles are written at full precision, so parameters survive
+a round trip bit for bit. A malformed file is refused with its name and the field.
 
-``.yml``, ``.yaml``, ``.xml``
-    OpenCV's FileStorage layout, as ``cv2.FileStorage`` and OpenCV's
-    calibration samples write it, so that OpenCV reads what camgeo writes
-    and camgeo reads what OpenCV (or its samples) wrote::
-
-        %YAML:1.0
-        ---
-        image_width: 640
-        image_height: 480
-        distortion_model: pinhole        # or fisheye (cv2.fisheye, Kannala-Brandt)
-        fisheye_model: 0                 # the marker of OpenCV's calibration tutorial
-        camera_matrix: !!opencv-matrix   # 3 x 3, [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]
-        distortion_coefficients: !!opencv-matrix   # 1 x N, OpenCV's order
-        avg_reprojection_error: 0.18     # optional: rms_px
-        per_view_reprojection_errors: !!opencv-matrix   # optional: V x 1
-        extrinsic_parameters: !!opencv-matrix           # optional: V x 6, rvec | tvec
-        cam_from_world_rotation: !!opencv-matrix        # optional: 3 x 3 (not identity)
-        cam_from_world_translation: !!opencv-matrix     # optional: 3 x 1
-
-    Reading, a file without ``distortion_model`` and ``fisheye_model`` is
-    OpenCV's pinhole model (as OpenCV's samples write it); ``distortion_model``
-    may also be ROS's names (``plumb_bob``, ``rational_polynomial``,
-    ``equidistant``). Every other top-level field (``calibration_time``,
-    ``flags``, ``info``, ...) comes back in ``extra``.
-
-``.json``
-    camgeo's layout: the model's registry name and its named parameters,
-    exact to float64 (Python's shortest round-trip repr)::
-
-        {"format": "camgeo.camera", "version": 1, "model": "pinhole",
-         "image_size": [640, 480],
-         "params": {"fx": 452.5, "fy": 456.7, "cx": 317.7, "cy": 277.7, "k1": 0.12, ...},
-         "cam_from_world": {"rotation": [[...], [...], [...]], "translation": [...]},
-         "rms_px": 0.18, "rms_per_view_px": [...],
-         "cams_from_target": [{"rotation": ..., "translation": ...}, ...],
-         "extra": {...}}
-
-    Only ``format``, ``model`` and ``params`` are required.
-
-Doubles are written at full precision by both writers (OpenCV's FileStorage
-writes the shortest representation that reads back to the same float64), so
-the camera's parameters survive a round trip bit for bit. The per-view poses
-in OpenCV's layout are rotation vectors (``extrinsic_parameters``) and come
-back to within rounding of ``Rodrigues``; in JSON they are exact.
-
-Every file is written through :func:`camgeo.io.atomic_write`. A malformed
-file raises a ValueError that names the file and the field that is wrong
-(a missing parameter as ``params.fy is missing``, an unknown one as
-``params.zz is not a parameter of the 'pinhole' model``), and the camera read
-goes through :func:`camgeo.create_camera`'s checks, so a file holds no camera
-that ``create_camera`` refuses (e.g. a principal point outside the image).
+See docs/files.md, "Calibration files" (both layouts, field by field).
 """
 
 from __future__ import annotations
@@ -159,7 +113,7 @@ def save_camera(
     cams_from_target: Pose | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write a calibration file; the format follows the suffix (see the module's docstring).
+    """Write a calibration file; the format follows the suffix (docs/files.md, "Calibration files").
 
     Parameters
     ----------

@@ -1,39 +1,11 @@
 """COLMAP's text model (``cameras.txt``, ``images.txt``, ``points3D.txt``) as a Reconstruction.
 
-COLMAP's layout (``colmap/scene/reconstruction_io.cc``), one record a line,
-``#`` starting a comment::
+The layout is COLMAP's (``colmap/scene/reconstruction_io.cc``). ``QW QX QY QZ TX TY TZ``
+are the image's ``cam_from_world`` (Hamilton ``wxyz``); COLMAP's camera axes are
+OpenCV's; COLMAP's pixel centres are at +0.5, so keypoints and principal points move by
+half a pixel on reading and back on writing.
 
-    cameras.txt   CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]
-    images.txt    IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME
-                  POINTS2D[] as (X, Y, POINT3D_ID)        the next line, maybe empty
-    points3D.txt  POINT3D_ID X Y Z R G B ERROR TRACK[] as (IMAGE_ID, POINT2D_IDX)
-
-Conversions to camgeo's conventions:
-
-- ``QW QX QY QZ`` and ``TX TY TZ`` are the image's ``cam_from_world`` (the
-  quaternion in Hamilton ``wxyz`` order, normalized on reading); COLMAP's
-  camera axes are OpenCV's, so nothing is flipped;
-- COLMAP puts the centre of the top-left pixel at (0.5, 0.5), camgeo at
-  (0, 0): keypoints are ``(u, v) = (X - 0.5, Y - 0.5)`` and the principal
-  point moves by the same half pixel (the camera parameters go through
-  :func:`camgeo.camera.colmap.model_from_colmap` and ``colmap_from_model``,
-  which list the seven models that camgeo shares with COLMAP);
-- images are ordered by ``IMAGE_ID`` and points by ``POINT3D_ID``; the ids
-  themselves are not kept (the writer numbers from 1), nor are keypoints that
-  see no 3D point (``POINT3D_ID = -1``). Every image gets its own
-  :class:`~camgeo.camera.Camera` with the intrinsics of its COLMAP camera; the
-  writer shares one COLMAP camera among images with identical intrinsics and
-  image size.
-
-Newer COLMAP versions also write ``rigs.txt`` and ``frames.txt``; they are
-not read (each image's pose in ``images.txt`` is its ``cam_from_world``), and
-COLMAP reads a folder without them as one trivial rig per camera. Writing
-needs every camera's image size (``WIDTH HEIGHT``) and image names without
-whitespace; points without colors are written black (0, 0, 0), with their mean
-reprojection error in ``ERROR`` (-1 where no observation projects). The
-model is written whole into a folder beside the target and swapped in, so
-that a full disk leaves the old model intact; a malformed file raises a
-ValueError naming the file, the line and the field.
+See docs/files.md, "COLMAP's text model".
 """
 
 from __future__ import annotations

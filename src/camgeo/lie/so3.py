@@ -1,33 +1,13 @@
 """Rotations in 3-D, the group SO(3): exp/log, conversions, Jacobians.
 
-Lives here: the rotation-vector exponential and logarithm (Rodrigues), the
-conversions between rotation matrices, rotation vectors, Hamilton quaternions
-(``wxyz`` and ``xyzw``, the order always in the name) and Euler angles
-(intrinsic or extrinsic, always in the name), the Jacobians of ``exp`` that
-optimizers need, the geodesic angle, the projection onto SO(3) and the check
-that a matrix is a rotation. Rigid motions (``Pose``) live in ``lie/se3.py``.
+Lives here: the rotation-vector exponential and logarithm (Rodrigues), conversions
+between rotation matrices, rotation vectors, Hamilton quaternions (``wxyz`` and ``xyzw``,
+the order always in the name) and Euler angles, the Jacobians of ``exp``, the geodesic
+angle, the projection onto SO(3) and the rotation check. Rigid motions live in
+``lie/se3.py``. ``p_b = R @ p_a`` for a rotation ``b_from_a``; rotation vectors are
+``angle * axis`` in radians. NumPy and torch alike; torch gradients stay finite at 0.
 
-Conventions
------------
-- Rotation matrices act on column vectors: ``p_b = R @ p_a`` for a rotation
-  ``b_from_a``; shape ``(..., 3, 3)``, leading batch axes broadcast.
-- A rotation vector ``rotvec`` (shape ``(..., 3)``) is ``angle * axis`` in
-  radians; ``exp(rotvec)`` rotates by ``angle`` counter-clockwise about
-  ``axis`` (right-hand rule). ``log`` returns angles in ``[0, pi]``.
-- Quaternions are Hamilton quaternions (``i j k = -1``); ``q`` and ``-q`` are
-  the same rotation. Functions that read a quaternion normalize it first and
-  refuse a zero one.
-- One implementation serves NumPy and torch (through the array API): torch in,
-  differentiable torch out; float32 stays float32; integers become float64.
-
-Numerical notes: every ratio that is 0/0 at angle 0 (``sin(t)/t``,
-``(1 - cos t)/t**2``, ...) switches to its Taylor series below a threshold
-chosen so that the series is exact to rounding there, and the other branch is
-fed a safe input, so that torch gradients stay finite at and near 0. ``log``
-near ``pi`` reads the axis from the symmetric part ``R + R^T`` rather than
-dividing by ``sin(angle)``. NumPy evaluates large batches in blocks of 8192
-rotations (``_map``), which halves the time at 100,000 rotations; the maths is
-the same for both backends.
+See docs/conventions.md, "The rotations module" (conventions and numerical notes).
 """
 
 from __future__ import annotations

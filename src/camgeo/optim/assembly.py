@@ -1,30 +1,12 @@
 """Assembling ``J^T J`` and ``J^T r`` block by block, without forming ``J``.
 
-Counting the work decided the method. A row of a group contributes, for each
-pair of blocks it reads, one small product ``J_k^T J_l`` (``t_k x t_l``);
-those products are formed for all rows at once (batched ``matmul``), then
-summed into their destination block. Three reductions serve the three
-shapes a term takes, chosen once per solve from the indices:
+Each row's products ``J_k^T J_l`` are summed into their destination block by one of
+three reductions chosen once per solve (one GEMM, a scatter, or a sparse indicator
+product); the pattern is found once per solve and each iteration fills in numbers.
+Groups of at least ``COMPILED_ROWS`` rows take compiled loops
+(``cpp/optim/assembly_kernels.cpp``).
 
-- every row goes to one block (shared intrinsics): one GEMM,
-  ``J_k.reshape(-1, t_k).T @ J_l.reshape(-1, t_l)``, no per-row products;
-- every row goes to its own block (camera-point blocks of bundle
-  adjustment): the products are the blocks, scattered once;
-- otherwise (all observations of a camera): a sparse 0/1 indicator matrix
-  (blocks x rows) times the products, which measured 3x faster than
-  ``np.bincount`` on flattened indices and 3x faster than sorting plus
-  ``np.add.reduceat`` (10,000 rows into 200 blocks of 6 x 6).
-
-The destination of each (group, block pair) and the sparsity pattern are
-found once per solve (the *symbolic* phase); each iteration only fills in
-numbers. Memory grows as rows x t_k x t_l for the largest term.
-
-Groups of at least ``COMPILED_ROWS`` rows (a bundle adjustment's
-observations) take compiled loops instead (C++, ``cpp/optim/assembly_kernels.cpp``):
-each row's product goes straight into its block, without the batched
-temporaries, 5-10 times faster on 40,000 rows of 2 x 6 and 2 x 3 Jacobians.
-Inside ``with camgeo._compiled.references():`` a new assembly takes the NumPy
-path at every size (the reference the tests hold the kernels to).
+See docs/optim.md, "Assembling the normal equations" (why this method, measured).
 """
 
 from __future__ import annotations

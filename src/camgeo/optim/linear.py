@@ -1,43 +1,13 @@
 """The damped normal equations of one Levenberg-Marquardt step, and their solvers.
 
-Each iteration the optimizer assembles, over the free tangent coordinates of
-the blocks that residuals depend on,
+Each iteration solves ``(H + diag(shift)) step = -gradient`` with ``H = J~^T J~`` (the
+Gauss-Newton Hessian of the robustified cost), ``gradient = J~^T r~`` and
+``shift = damping * D`` (Marquardt's clamped diagonal), handed to a linear solver as a
+:class:`NormalEquations`. A solver is a callable ``solver(equations) -> step`` that raises
+``numpy.linalg.LinAlgError`` when it cannot solve; registered: ``"dense"`` (Cholesky),
+``"sparse"`` (SuperLU), ``"schur"`` (:mod:`camgeo.optim.schur`).
 
-    (H + diag(shift)) step = -gradient
-
-with ``H = J~^T J~`` (the Gauss-Newton Hessian of the robustified cost),
-``gradient = J~^T r~`` and ``shift = damping * D`` (``D`` the clamped
-diagonal of ``H``, Marquardt's scaling), and hands them to a linear solver
-as a :class:`NormalEquations`. The solver returns ``step``.
-
-How to write a linear solver (a Schur-complement solver for bundle
-adjustment plugs in here):
-
-1. Write a callable ``solver(equations) -> step`` (shape ``(equations.size,)``);
-   raise ``numpy.linalg.LinAlgError`` when the system cannot be solved,
-   and the optimizer rejects the step and raises the damping.
-2. Read the system block by block: ``equations.layout`` lists the families
-   of blocks (``BlockLayout``: name, number of blocks, tangent dimension,
-   first column) in column order; ``equations.blocks[(name_a, name_b)]``
-   holds the nonzero blocks of ``H`` between the two families
-   (``HessianBlocks``: block rows, block columns, values
-   ``(P, dim_a, dim_b)``), once per pair in layout order (the transpose is
-   implied), and, within one family, every nonzero block (both ``(i, j)``
-   and ``(j, i)``); ``equations.split(equations.gradient)`` gives the
-   gradient per family, ``(num_blocks, dim)``. Fixed coordinates are part
-   of the layout with zero rows and columns in ``H``, zero gradient and a
-   shift of 1, so any solver returns a zero step there without knowing
-   about them.
-3. Or take the assembled matrix: ``equations.dense()`` (an ndarray) or
-   ``equations.sparse()`` (SciPy CSR), both with the shift on the diagonal.
-4. ``equations.pattern`` is the same object on every iteration of one
-   solve: cache symbolic work (orderings, index maps) on it.
-
-Pass the solver as ``solve_least_squares(..., linear_solver=solver)``.
-
-The registered solvers: ``"dense"`` (Cholesky), ``"sparse"`` (SuperLU) and
-``"schur"`` (:mod:`camgeo.optim.schur`: eliminates the block-diagonal family,
-the points of a bundle adjustment, and solves the reduced camera system).
+See docs/optim.md, "The damped normal equations and their solvers" (how to write one).
 """
 
 from __future__ import annotations
@@ -227,7 +197,8 @@ class NormalEquations:
     layout : tuple of BlockLayout
         The families of blocks, in column order.
     blocks : mapping of (str, str) to HessianBlocks
-        The nonzero blocks of ``H`` (see the module docstring).
+        The nonzero blocks of ``H`` (see docs/optim.md, "The damped normal
+        equations and their solvers").
     gradient : ndarray, shape (n,)
         ``J~^T r~``, zero at fixed coordinates.
     shift : ndarray, shape (n,)

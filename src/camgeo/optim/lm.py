@@ -1,22 +1,12 @@
 """Levenberg-Marquardt on block-sparse problems: :func:`solve_least_squares`.
 
-Each iteration assembles the damped normal equations from the residual
-groups' Jacobians (:mod:`camgeo.optim.assembly`), solves them with the
-chosen linear solver (:mod:`camgeo.optim.linear`) and moves every block by
-its manifold's ``plus``. A step is taken only when the cost decreases and
-the ratio of actual to predicted decrease exceeds ``1e-3``; the damping
-then shrinks by Nielsen's rule ``max(1/3, 1 - (2 rho - 1)^3)`` (Nielsen,
-"Damping parameter in Marquardt's method", 1999; Madsen, Nielsen and
-Tingleff, "Methods for non-linear least squares problems", 2004, eq. 3.16),
-and a rejected step multiplies it by a factor that doubles with each
-rejection in a row. The damping acts on Marquardt's scaling, the clamped
-diagonal of ``J^T J``, which makes the step independent of the units of
-each parameter (Ceres does the same).
+Each iteration assembles the damped normal equations (:mod:`camgeo.optim.assembly`),
+solves them (:mod:`camgeo.optim.linear`) and moves every block by its manifold's ``plus``.
+A step is taken only when the cost decreases; the damping follows Nielsen's rule
+(Madsen, Nielsen and Tingleff, 2004, eq. 3.16) on Marquardt's scaling. A NaN or
+infinity ends the run with ``success=False`` and a reason that names the group.
 
-The result never has a higher cost than the start: only decreasing steps
-are taken. A NaN or infinity in a group's residuals or Jacobians ends the
-run with ``success=False`` and a reason that names the group; the result
-then holds the last values whose cost was finite.
+See docs/optim.md, "The Levenberg-Marquardt loop".
 """
 
 from __future__ import annotations

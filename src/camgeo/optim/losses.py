@@ -1,32 +1,11 @@
 """Robust losses: ``rho(s)`` of the squared norm ``s`` of one residual.
 
-A residual group's cost is ``0.5 * sum_m rho(s_m)`` with ``s_m`` the
-(weighted) squared norm of its m-th residual vector, so a 2-vector
-reprojection error is down-weighted as a whole, isotropically (as in
-Ceres). Every loss has a ``scale`` ``a`` > 0, in the unit of the residuals:
-residuals with norm below ``a`` count (nearly) quadratically, larger ones
-less. With ``rho_0`` the loss at scale 1,
+A group's cost is ``0.5 * sum_m rho(s_m)``, so a 2-vector residual is down-weighted as a
+whole (as in Ceres). Every loss has a ``scale`` ``a`` > 0 in the unit of the residuals,
+``rho(s) = a**2 * rho_0(s / a**2)``: SciPy's ``least_squares(loss=..., f_scale=a)``
+convention and Ceres' ``HuberLoss(a)``.
 
-    rho(s) = a**2 * rho_0(s / a**2)
-
-which is SciPy's ``least_squares(loss=..., f_scale=a)`` convention and
-Ceres' ``HuberLoss(a)``, ``CauchyLoss(a)``, ``SoftLOneLoss(a)``: for a
-one-dimensional residual, ``HuberLoss(2.0)`` here is SciPy's
-``loss="huber", f_scale=2.0``.
-
-===========  =================================  ===============================
-name         rho_0(z)                           behaviour for large residuals
-===========  =================================  ===============================
-``linear``   z                                  plain least squares
-``huber``    z if z <= 1 else 2 sqrt(z) - 1     linear in the norm (L1-like)
-``soft_l1``  2 (sqrt(1 + z) - 1)                smooth Huber
-``cauchy``   log(1 + z)                         logarithmic: outliers fade
-``arctan``   arctan(z)                          bounded by pi / 2
-``tukey``    (1 - (1 - z)^3) / 3 if z <= 1      constant: residuals beyond ``a``
-             else 1 / 3                         are ignored (Ceres' TukeyLoss)
-===========  =================================  ===============================
-
-A custom loss subclasses :class:`Loss` and implements ``evaluate``.
+See docs/optim.md, "Robust losses".
 """
 
 from __future__ import annotations

@@ -1,39 +1,13 @@
 """How a parameter block is updated by a step: Euclidean vectors, rotations, poses.
 
-A manifold tells the optimizer three things about a parameter block: the
-value the residual functions receive, the dimension of the step (the
-*tangent* dimension) and how a step ``delta`` moves a value (``plus``). The
-Jacobians that residual functions return are always taken with respect to
-that step, at ``delta = 0``:
+A manifold gives the value the residual functions receive, the dimension of the step
+(the tangent dimension) and how a step moves a value (``plus``). Jacobians are taken
+with respect to that step at ``delta = 0``: ``J = d residual(plus(value, delta)) / d delta``.
+:class:`Euclidean` adds the step; :class:`SO3Manifold` and :class:`SE3Manifold` update
+rotations and poses multiplicatively through ``camgeo.lie``, on the left by default (the
+step in the frame the pose maps to). ``SO3`` and ``SE3`` are deprecated aliases.
 
-    J = d residual(plus(value, delta)) / d delta  at delta = 0
-
-For a Euclidean block that is the ordinary Jacobian. For rotations and
-poses the step is a multiplicative update through ``camgeo.lie``; the
-default is the *left* update, in which the step is expressed in the
-frame the pose maps *to* (for ``cam_from_world``, the camera frame):
-
-===============  ======================  ==========================================
-manifold         value given to f        ``plus(value, delta)``
-===============  ======================  ==========================================
-``Euclidean()``  ndarray (d,) or (n, d)  ``value + delta``
-``SO3()``        ndarray (3, 3) or       ``so3.exp(delta) @ R``
-                 (n, 3, 3)               (``side="right"``: ``R @ so3.exp(delta)``)
-``SE3()``        ``Pose`` of shape ()    ``Pose.exp(delta) @ T``
-                 or (n,)                 (``side="right"``: ``T @ Pose.exp(delta)``),
-                                         ``delta = (v, omega)``, translation first
-===============  ======================  ==========================================
-
-With the left SE(3) update, a point ``p_cam = R @ p_world + t`` moves by
-``d p_cam / d delta = [I | -hat(p_cam)]`` (3 x 6), and with the right
-update by ``[R | -R @ hat(p_world)]``; with the left SO(3) update,
-``d (R @ p) / d omega = -hat(R @ p)``.
-
-A pose whose translation must stay bit-identical in some coordinates (for
-gauge fixing, say) is best written as two blocks, an ``SO3`` rotation and a
-Euclidean translation: the per-entry fixed mask of a block acts on its
-tangent coordinates, and only for Euclidean blocks are those the stored
-numbers themselves.
+See docs/optim.md, "Manifolds: how a block moves".
 """
 
 from __future__ import annotations
@@ -51,7 +25,7 @@ __all__ = ["Manifold", "Euclidean", "SO3Manifold", "SE3Manifold"]
 
 
 class Manifold:
-    """The interface of a block's update rule (see the module docstring).
+    """The interface of a block's update rule (see docs/optim.md, "Manifolds: how a block moves").
 
     A subclass implements:
 

@@ -1,22 +1,12 @@
 """A least-squares problem: named parameter blocks and vectorized residual groups.
 
-A :class:`ParameterBlock` holds one block (a vector ``(d,)``, a rotation, a
-``Pose``) or a whole family of blocks of one kind (``(n, d)`` vectors, a
-``Pose`` of shape ``(n,)``): "the poses of all views" is one
-``ParameterBlock`` of n blocks, and each of its rows is one block of the
-sparsity structure.
+A :class:`ParameterBlock` holds one block or a family of blocks of one kind (``(n, d)``
+vectors, a ``Pose`` of shape ``(n,)``). A :class:`ResidualGroup` is one vectorized
+function over many residuals at once, returning residuals ``(M, r)`` and one Jacobian
+``(M, r, tangent_dim)`` per block it names. The cost is ``0.5 * sum rho(s_m)``,
+``s_m = sum_i w_mi r_mi**2``: SciPy's and Ceres' convention.
 
-A :class:`ResidualGroup` is one vectorized function over many residuals at
-once (all corners of all views in one call): it receives the values of the
-blocks it names, whole, and returns the residuals ``(M, r)`` and one
-Jacobian ``(M, r, tangent_dim)`` per block it names, where row ``m`` depends
-on block ``indices[k][m]`` of the k-th block it names. Nothing is ever
-called once per residual.
-
-The cost is ``0.5 * sum over groups, rows m of rho(s_m)``, with
-``s_m = sum_i w_mi r_mi**2`` (``w`` the group's weights, 1 by default) and
-``rho`` the group's robust loss (:mod:`camgeo.optim.losses`): SciPy's and
-Ceres' convention (both halve the sum of squares).
+See docs/optim.md, "Blocks and residual groups".
 """
 
 from __future__ import annotations

@@ -1,47 +1,15 @@
 """The Schur-complement linear solver: eliminate the block-diagonal family (the points).
 
-Ordered with the eliminated family ``e`` (the 3D points of a bundle
-adjustment: each of its blocks couples only with itself) last, the damped
-normal equations are
+With the eliminated family ``e`` (each block couples only with itself) last::
 
-    [ A    B ] [x_r]   [b_r]          A: the rest (cameras, intrinsics), any structure
-    [ B^T  C ] [x_e] = [b_e]          C: block diagonal, one small block C_j per point
+    [A B; B^T C] [x_r; x_e] = [b_r; b_e],   S = A - B C^-1 B^T
+    S x_r = b_r - B C^-1 b_e,               x_e = C^-1 (b_e - B^T x_r)
 
-and eliminating ``x_e`` leaves the *reduced camera system*
+(Triggs et al., "Bundle adjustment - a modern synthesis", 2000, sec. 6.1.) ``S`` is
+factored densely up to ``SCHUR_DENSE_LIMIT`` columns, else solved by block-Jacobi
+conjugate gradients; the kernels are C++ and threaded, with thread-independent results.
 
-    S x_r = b_r - B C^-1 b_e,     S = A - B C^-1 B^T,
-    x_e   = C^-1 (b_e - B^T x_r)     (back-substitution, point by point)
-
-(Triggs et al., "Bundle adjustment - a modern synthesis", 2000, sec. 6.1;
-Ceres' ``DENSE_SCHUR`` and ``ITERATIVE_SCHUR``). Each point contributes
-``B_a C_j^-1 B_b^T`` for every pair (a, b) of rest blocks it is coupled
-with, so forming ``S`` costs ``sum_j (track length_j)^2`` small products,
-and the back-substitution one product per observation: both linear in the
-observations for bounded track lengths. With ``C_j = L_j L_j^T`` and
-``V = B L_j^-T`` the products are ``V_a V_b^T`` (one array read, not two);
-they are summed block pair by block pair over batches of points that fit
-the cache, so that S is written once per pair and batch (measured on 20
-cameras x 5,000 points: 6 ms a reduction, from 14 ms point by point).
-
-Two ways to solve the reduced system, chosen by its size:
-
-- up to ``SCHUR_DENSE_LIMIT`` columns (250 cameras of 6 coordinates): ``S``
-  is formed densely and factored by Cholesky (LAPACK);
-- above: preconditioned conjugate gradients on ``S`` without forming it
-  (each product ``S v = A v - B (C^-1 (B^T v))`` costs one pass over the
-  observations), preconditioned by the inverses of the diagonal blocks of
-  ``S`` (block Jacobi, Ceres' ``SCHUR_JACOBI``). An iteration's cost then
-  grows linearly with the observations.
-
-A system without a block-diagonal family to eliminate is handed to
-``solve_dense`` (or ``solve_sparse`` when large). The kernels are C++
-(``cpp/optim/schur_pairs.cpp``, ``schur_points.cpp``, ``schur_implicit.cpp``:
-loops over points, no temporaries); the pair products, the point-block
-inversions and the back-substitution split their work across
-``camgeo.set_num_threads`` threads, each output block written by one thread,
-so that the results do not depend on the thread count. The symbolic work
-(which family, the rest's layout, the points' coupling lists) is done once
-per solve and kept on the pattern.
+See docs/optim.md, "The Schur-complement solver".
 """
 
 from __future__ import annotations
@@ -80,7 +48,9 @@ BATCH_BYTES = 1 << 20
 
 
 class _Structure:
-    """What one solve needs to know about the pattern, found once (see the module docstring).
+    """What one solve needs to know about the pattern, found once.
+
+    See docs/optim.md, "The Schur-complement solver".
 
     The coupling blocks ``B_a`` (rest block a x point j, ``d_a x d_e``) are
     *entries*, sorted by point and, within a point, by column; their rows
@@ -502,7 +472,7 @@ def make_schur_solver(eliminate: str | None = None):
 def solve_schur(equations, *, eliminate: str | None = None) -> np.ndarray:
     """Solve the damped normal equations by eliminating a block-diagonal family.
 
-    See the module docstring: dense Cholesky of the reduced system up to
+    See docs/optim.md, "The Schur-complement solver": dense Cholesky of the reduced system up to
     ``SCHUR_DENSE_LIMIT`` columns, block-Jacobi preconditioned conjugate
     gradients above. Systems with nothing to eliminate go to the dense (or,
     above ``DENSE_LIMIT`` columns, the sparse) solver. ``eliminate`` names

@@ -1,19 +1,11 @@
 """``find_camera_pose``: where a camera is, from 2D-3D correspondences, with outliers or not.
 
-The pipeline (a layer above the solvers, the RANSAC engine and the
-optimizer): unproject the pixels through the camera model (any model, so
-the solvers see rays); pick a solver; run it, robustly where outliers are
-expected; refine the pose on its inliers through the camera model
-(:func:`camgeo.pose.refine.refine_camera_pose`, LM in ``camgeo.optim``);
-report the pose, the camera with that pose, the inliers, the RMS
-reprojection error, the covariance and, for a planar target, both IPPE
-candidates (the flip ambiguity is reported, not hidden).
+The pipeline: unproject the pixels through the camera model (any model); pick a solver;
+run it, robustly where outliers are expected; refine the pose on its inliers
+(:func:`camgeo.pose.refine.refine_camera_pose`); report the pose, the inliers, the RMS
+error, the covariance and, for a planar target, both IPPE candidates.
 
-``method="auto"`` solves with IPPE (coplanar points) or EPnP (the others)
-on all correspondences; when that fit leaves a correspondence farther than
-``threshold_px`` from its pixel, outliers are present and P3P RANSAC (the
-engine of :mod:`camgeo.robust` with :class:`~camgeo.pose.AbsolutePoseEstimator`)
-takes over.
+See docs/solvers.md, "find_camera_pose, the pipeline" (what ``method="auto"`` does).
 """
 
 from __future__ import annotations

@@ -1,24 +1,12 @@
 """The absolute-pose estimator for the RANSAC engine: P3P samples, pixel residuals, LO refits.
 
-:class:`AbsolutePoseEstimator` follows :class:`camgeo.robust.Estimator`: it
-holds N rays (unprojected through any camera model) and the world points
-they observe, solves minimal samples with the batched P3P (C++), scores poses in
-pixels through the camera's local Jacobian, and refits a pose to its inliers
-by Gauss-Newton for the local optimization. Models are ``[R | t]`` arrays
-(3, 4) of ``cam_from_world``; :meth:`AbsolutePoseEstimator.pose` turns one
-into a :class:`~camgeo.lie.Pose`.
+:class:`AbsolutePoseEstimator` follows :class:`camgeo.robust.Estimator`: it holds N rays
+(from any camera model) and their world points, solves minimal samples with the batched
+P3P (C++), scores poses in pixels through the camera's local Jacobian at each ray, and
+refits a pose to its inliers by Gauss-Newton. Models are ``[R | t]`` arrays (3, 4) of
+``cam_from_world``; :meth:`AbsolutePoseEstimator.pose` turns one into a ``Pose``.
 
-Residuals, for any camera model: a camera-frame point ``X`` is expressed in
-the frame ``(b1, b2, y)`` of its observed ray ``y`` (``b1, b2`` orthogonal to
-it); ``(b1 . X, b2 . X) / (y . X)`` is where it meets the plane tangent to the
-unit sphere at ``y``, which is 0 when ``X`` lies on the ray. The camera's
-projection Jacobian at the ray, ``J = d pixel / d (tangent coordinates)``
-(2 x 2), maps that to pixels to first order, so the residual ``J (b1 . X,
-b2 . X) / (y . X)`` is the reprojection error in pixels for small errors,
-through whatever distortion the model has (fisheye included), and ``inf``
-for a point behind the camera (``y . X <= 0``). The 3 x 3 rows ``[J B; y^T]``
-are folded with the world points into features (``pose_features``) so that
-scoring M poses on n points is one (M, 12) x (12, 3 n) matrix product.
+See docs/solvers.md, "The absolute-pose estimator" (the residual, for any camera model).
 """
 
 from __future__ import annotations
@@ -71,7 +59,7 @@ class AbsolutePoseEstimator:
     ``sample_size`` is 3, ``models`` are ``[R | t]`` (3, 4) of
     ``cam_from_world``, up to 4 per sample. ``refine`` runs Gauss-Newton on
     the pixel residuals of the inliers (the left update ``R <- exp(w) R,
-    t <- exp(w) t + v``). See the module docstring for the residuals.
+    t <- exp(w) t + v``). See docs/solvers.md, "The absolute-pose estimator" for the residuals.
 
     Examples
     --------

@@ -4,44 +4,11 @@ Minimizes the (robustified) reprojection error
 
     cost = 0.5 * sum over observations m of rho(|pixel_m(cam_from_world_i, X_j, K_g) - u_m|^2)
 
-with ``i = image_idx[m]``, ``j = point_idx[m]`` and ``g`` the intrinsics group
-of camera ``i``, through :func:`camgeo.optim.solve_least_squares`
-(Levenberg-Marquardt): the poses are one ``SE3`` family (left update
-``T <- exp(delta) T``, ``delta = (v, omega)`` in the camera frame), the points
-one Euclidean family, each model structure's refined intrinsics one
-Euclidean family of groups. Each iteration solves the normal equations by
-the Schur complement on the cameras (:mod:`camgeo.optim.schur`): the points
-are eliminated block by block and the reduced camera system is factored
-densely (up to 250 cameras) or solved by block-Jacobi conjugate gradients,
-so that an iteration costs time linear in the observations.
+with ``i = image_idx[m]``, ``j = point_idx[m]`` and ``g`` the intrinsics group of camera
+``i``, by :func:`camgeo.optim.solve_least_squares` with the Schur complement on the
+cameras, so that an iteration costs time linear in the observations.
 
-The residuals and their Jacobians (pose, point, intrinsics) of the pinhole
-family without skew or tilt come from one compiled pass (C++,
-``cpp/reconstruction/pinhole_reprojection.cpp``); other models
-(Kannala-Brandt, skew, tilt) use their ``project_with_jacobians``.
-
-Gauge. Reprojection errors do not change under a similarity of the whole
-scene (7 freedoms). With ``gauge="auto"`` and nothing that fixes it (no
-fixed camera, no fixed point), the first camera that
-observes anything keeps its pose, and the second keeps the coordinate of
-its translation step along which the first camera's centre lies (the
-largest component of that centre in the second camera's frame): that
-removes the scale (the step ``v`` of a camera's pose moves its
-translation, and scaling the scene about the fixed camera moves the second
-camera's translation along exactly that vector). With one fixed camera and
-no fixed point, only the scale coordinate is fixed; with one or two fixed
-points and no fixed camera nothing is (fixing a camera would remove more
-than the gauge), nor with more fixed. ``result.gauge`` says
-what was fixed; ``gauge="none"`` fixes nothing (the damping keeps the
-steps finite, but covariances are then singular).
-
-Threads. The solve runs NumPy's and SciPy's OpenBLAS on one thread
-(:class:`camgeo._blas.SingleThreadedBlas`, restored afterwards): its
-dense pieces are small and the heavy loops compiled, and OpenBLAS's worker
-threads spin on busy cores (measured: 4x slower solves on a loaded machine).
-The compiled kernels that split work (the Schur complement's pair products,
-and the reprojection, in chunks of 32,768 observations or more) run on
-``camgeo.set_num_threads`` threads; their results do not depend on the count.
+See docs/bundle_adjustment.md, "How bundle_adjust works".
 """
 
 from __future__ import annotations

@@ -1,26 +1,11 @@
 """Incremental reconstruction from tracks and known intrinsics: ``reconstruct``.
 
-The driver of the common case where only the intrinsics are known (what
-COLMAP's mapper and OpenCV's ``sfm`` module do, in short):
+The driver of the common case where only the intrinsics are known (what COLMAP's mapper
+and OpenCV's ``sfm`` module do, in short): an initial pair by the 5-point LO-RANSAC,
+then in turn register the image that sees the most triangulated points (P3P RANSAC),
+triangulate the tracks with two registered views, and bundle-adjust as the model grows.
 
-1. **Initial pair.** Among the image pairs that share the most tracks, the
-   one whose essential matrix (5-point LO-RANSAC) has the most inliers
-   triangulated at a usable angle; its relative pose, with a unit
-   baseline, starts the model (the first image of the pair is the world
-   frame; the scale of the result is that baseline's).
-2. **Register** the unregistered image that sees the most triangulated
-   points, by P3P + RANSAC against them (:func:`camgeo.find_camera_pose`).
-3. **Triangulate** the tracks that now have two registered views
-   (:func:`camgeo.triangulation.triangulate_points`), keeping points in
-   front of their cameras, at a usable angle and within the threshold.
-4. **Bundle-adjust** (:func:`~camgeo.reconstruction.bundle.bundle_adjust`)
-   each time the model has grown by a quarter, then drop the observations
-   that reproject beyond the threshold and the points left with fewer than
-   two; repeat from 2 until no image can be registered; a final bundle
-   adjustment ends it.
-
-Images that cannot be registered are reported with the reason, not dropped
-silently.
+See docs/reconstruction.md, "The incremental driver" (each step and its thresholds).
 """
 
 from __future__ import annotations

@@ -1,21 +1,12 @@
 """Triangle meshes with colors or a texture, and builders: planes, boxes, spheres, a textured board.
 
-A :class:`Mesh` holds vertices (V, 3) in its own object frame, triangles
-(F, 3) as vertex indices, and one source of color: per-vertex colors,
-per-face colors, a texture image with per-vertex texture coordinates, or one
-color for the whole mesh. Colors are floats on the scale ``[0, 1]`` (uint8
-colors and textures are divided by 255, uint16 by 65535), with any number of
-channels from 1 to 4 (RGB by convention; the renderer does not care).
+A :class:`Mesh` holds vertices (V, 3) in its object frame, triangles (F, 3) as vertex
+indices, and one source of color (per vertex, per face, a texture, or one color), as
+floats in ``[0, 1]`` with 1 to 4 channels. The front of ``(v0, v1, v2)`` is the side of
+``(v1 - v0) x (v2 - v0)`` (counter-clockwise, as in OpenGL). Texture coordinates follow
+trimesh and OBJ: ``(0, 0)`` is the bottom-left corner of the texture.
 
-Winding: the front of a triangle ``(v0, v1, v2)`` is the side its normal
-``(v1 - v0) x (v2 - v0)`` points to (counter-clockwise seen from the front,
-as in OpenGL, trimesh and Blender); it matters only with back-face culling.
-
-Texture coordinates follow trimesh and OBJ: ``(0, 0)`` is the bottom-left
-corner of the texture image and ``(1, 1)`` the top-right one, so that
-``uv`` maps to the texture pixel ``(x, y) = (u W - 0.5, (1 - v) H - 0.5)``
-(camgeo's pixel convention: integer coordinates at pixel centres).
-Coordinates outside ``[0, 1]`` take the colour of the nearest border texel.
+See docs/render.md, "Meshes".
 """
 
 from __future__ import annotations
@@ -147,7 +138,7 @@ class Mesh:
         One color per triangle instead.
     uv : array_like, shape (V, 2), optional
         Texture coordinates per vertex (origin at the bottom-left corner of
-        the texture, v up, as OBJ and trimesh; see the module docstring).
+        the texture, v up, as OBJ and trimesh; see docs/render.md, "Meshes").
     texture : ndarray, shape (H, W) or (H, W, C), optional
         The texture image (rows from the top), uint8, uint16 or float; needs ``uv``.
     color : array_like, shape (C,), optional

@@ -1,44 +1,12 @@
 """Rendering triangle meshes through any central camera model, with exact per-pixel depth.
 
-:func:`render_scene` (several meshes, each with its pose) and
-:func:`render_mesh` (one) return a :class:`Rendering`: colors, z-depth,
-distance along the ray, mask, mesh and triangle ids and barycentric weights.
+:func:`render_scene` (several meshes, each with its pose) and :func:`render_mesh` (one)
+return a :class:`Rendering`: colors, z-depth, distance along the ray, mask, mesh and
+triangle ids and barycentric weights. Every pixel casts its exact ray (the model's
+``unproject`` of the pixel centre) and meets the nearest triangle by the Plucker form
+of the signed volumes, so distorted and fisheye lenses render exactly.
 
-Why ray casting and not rasterization: a lens with distortion or a fisheye
-bends the straight edges of a triangle into curves in the image, so filling
-the triangle between its projected corners (what OpenGL and every pinhole
-rasterizer do) colors the wrong pixels, and interpolating depth across it
-gives the wrong depth. Here every pixel keeps its exact ray, the camera
-model's ``unproject`` of the pixel centre (:func:`~camgeo.render.rays.pixel_rays`,
-once per camera), and the rendered point is the exact intersection of that
-ray with the nearest triangle.
-
-The exact test (valid for every central camera, whatever its lens; the
-Plucker form of the signed volumes, as in watertight ray tracing): in the
-camera frame, where rays start at the origin, the ray of direction ``d``
-passes through the triangle ``(v0, v1, v2)`` iff the three signed volumes
-``det(v1, v2, d)``, ``det(v2, v0, d)`` and ``det(v0, v1, d)`` share the sign of
-``D = det(v0, v1, v2)``, and meets it in front of the camera at the distance
-``t = D / (d . n)``, ``n = (v1 - v0) x (v2 - v0)``. The signed volumes over
-their sum are the barycentric coordinates of the hit, which interpolate the
-colors and texture coordinates. Two triangles that share an edge compute
-exactly opposite volumes for it, so no ray slips between them (no cracks)
-and none is counted twice with different depths.
-
-Finding the candidates (why tiles and cones): testing every triangle
-against every pixel is exact but costs pixels x triangles. The image is cut
-into tiles of 8 x 8 pixels whose rays are bounded by a cone (a cap of
-directions), arranged in a quadtree up to the whole image; each triangle is
-bounded by the cone of directions from the camera centre to its points (the
-cap around its vertices, or the half-space of its plane). A triangle can
-only cover pixels of the tiles whose cones meet its own, so descending the
-tree lists a few tiles per triangle, and the exact test then runs on those
-tiles only. Cones work for any lens, wide-angle distortion and fisheyes past
-90 degrees included, unlike a virtual pinhole (which cannot hold rays past
-90 degrees) or projected bounding boxes (which a distorted edge can leave).
-The kernels are C++ (``cpp/render/``, ``camgeo._core.render``; the tiles split over
-``camgeo.set_num_threads`` threads, with the same result for any count);
-``method="brute_force"`` runs the plain NumPy reference of the same test (``_reference.py``).
+See docs/render.md, "The ray caster" (why ray casting, the exact test, tiles and cones).
 """
 
 from __future__ import annotations

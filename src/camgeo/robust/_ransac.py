@@ -1,171 +1,15 @@
 """The RANSAC engine: vectorized hypotheses, MSAC scoring, early rejection, LO, adaptive stopping.
 
-One loop serves every robust estimator of camgeo (absolute pose, and the
-essential, fundamental and homography estimators of ``camgeo.epipolar``).
-What is specific to a problem lives in an *estimator*, a small object that
-follows the :class:`Estimator` protocol; the loop only sees index arrays,
-model arrays and residual arrays.
+One loop serves every robust estimator of camgeo (absolute pose, and the essential,
+fundamental and homography estimators of ``camgeo.epipolar``). What is specific to a
+problem lives in an estimator that follows the :class:`Estimator` protocol
+(``sample_size``, ``num_data``, ``solve``, ``squared_errors``; optionally ``refine``,
+``score``, ``chance_inlier_probability``); the loop sees only index, model and
+residual arrays. Methods: MSAC scoring, Capel's bail-out test (BMVC 2005), Lebeda et
+al.'s LO-RANSAC, adaptive stopping at ``confidence``, and the a contrario test of
+Moisan & Stival's ORSA where the estimator gives a chance inlier probability.
 
-The estimator protocol
-----------------------
-An estimator holds the data (N correspondences, in whatever form suits it:
-rays, pixels, precomputed features) and exposes:
-
-``sample_size`` : int
-    m, the number of data points of a minimal sample (3 for P3P, 4 for a
-    homography, 5 or 7 for the epipolar solvers).
-``num_data`` : int
-    N, the number of data points.
-``solve(samples) -> (models, valid)``
-    ``samples`` is an int array (S, m) of distinct indices, S minimal samples
-    at once. Returns ``models`` of shape (S, K, *model_shape), padded, with
-    K the most solutions one sample can have (4 for P3P, 10 for the 5-point
-    solver, 3 for the 7-point solver, 1 for a homography), and either a
-    bool mask ``valid`` (S, K) of the slots that hold a model, or the counts
-    ``num_models`` (S,) int of a solver that fills ``models[s, :num_models[s]]``
-    (the padded form of the minimal solvers' ``PoseSolutions``).
-    A degenerate sample (collinear points, a singular system) gets no model:
-    the engine skips it and counts it. Solve all samples in array
-    operations: the minimal solvers of camgeo are vectorized over samples
-    for this call.
-``squared_errors(models, indices=None) -> errors``
-    ``models`` (M, *model_shape); ``indices`` an int array (n,) of data
-    points, or None for all N. Returns ``errors`` (M, n): the squared
-    residual of every point under every model, in the unit of the
-    threshold squared (pixels squared for the pose and epipolar
-    estimators, which convert their ray-space errors through the camera).
-    A point a model cannot explain at all (behind the camera) gets ``inf``;
-    NaN is read as an outlier.
-
-and optionally:
-
-``refine(model, inliers) -> model or None``
-    A better model from a non-minimal set: ``inliers`` (k,) int indices.
-    Used by the local optimization (least squares on the inliers, Lebeda et
-    al.'s LO-RANSAC); None when the refit fails. Without it the engine runs
-    no local optimization.
-``score(models, indices, threshold_sq, bound=inf) -> (counts, costs)``
-    The inlier counts (M,) int (``errors < threshold_sq``) and MSAC costs
-    (M,) (``sum min(errors, threshold_sq)``) of models (M, *model_shape) on
-    the points ``indices`` (n,) int, or all for None: what the engine
-    computes from ``squared_errors`` itself when it is absent. An estimator
-    gives it to score many hypotheses without the (M, n) array of errors
-    (a compiled loop); the engine then asks ``squared_errors`` only for the
-    inlier masks of the few models it keeps. It may stop scoring a model
-    once its cost reaches ``bound`` (the engine passes one only where it
-    wants the model of least cost below it): that model's cost is then any
-    value ``>= bound`` and its count too low.
-``chance_inlier_probability(threshold) -> float``
-    The probability that a point unrelated to a model falls within the
-    threshold of it (for points spread over an image of area A and a
-    reprojection threshold t, about ``pi t^2 / A``). With it, the engine
-    reports success only for a model whose inliers chance cannot explain
-    (the *a contrario* test of Moisan & Stival's ORSA: the expected number
-    of models as good as the best among those tested, were all data
-    outliers, must be below 1); without it, only ``min_inliers`` decides.
-
-A sample estimator, a 2D line through points (``a x + b y + c = 0`` with
-``a^2 + b^2 = 1``), shows the whole protocol:
-
->>> import numpy as np
->>> class LineEstimator:
-...     sample_size = 2
-...     def __init__(self, points):
-...         self.points = np.asarray(points, dtype=float)
-...         self.num_data = len(self.points)
-...     def solve(self, samples):                       # (S, 2) -> (S, 1, 3), (S, 1)
-...         p, q = self.points[samples[:, 0]], self.points[samples[:, 1]]
-...         normal = np.stack([p[:, 1] - q[:, 1], q[:, 0] - p[:, 0]], axis=-1)
-...         length = np.linalg.norm(normal, axis=-1)
-...         ok = length > 1e-12                          # coincident points: no line
-...         normal = normal / np.where(ok, length, 1.0)[:, None]
-...         c = -np.sum(normal * p, axis=-1)
-...         return np.concatenate([normal, c[:, None]], axis=-1)[:, None], ok[:, None]
-...     def squared_errors(self, models, indices=None):  # (M, 3) -> (M, n)
-...         points = self.points if indices is None else self.points[indices]
-...         return (models[:, :2] @ points.T + models[:, 2:]) ** 2
-...     def refine(self, model, inliers):                # total least squares
-...         points = self.points[inliers]
-...         centre = points.mean(axis=0)
-...         normal = np.linalg.svd(points - centre)[2][-1]
-...         return np.append(normal, -normal @ centre)
->>> rng = np.random.default_rng(0)
->>> x = rng.uniform(-1.0, 1.0, 200)
->>> points = np.stack([x, 0.5 * x + 0.2 + rng.normal(0.0, 0.001, 200)], axis=-1)
->>> points[:80] = rng.uniform(-1.0, 1.0, (80, 2))   # 40 % outliers
->>> result = ransac(LineEstimator(points), threshold=0.005, rng=0)
->>> result.success, result.stop_reason, int(result.inlier_mask[80:].sum())
-(True, 'confidence', 120)
->>> line = result.model / -result.model[1]            # as y = slope x + intercept
->>> np.round(line[[0, 2]], 2)
-array([0.5, 0.2])
-
-The loop
---------
-Per batch of S samples (S follows the number of samples still needed, at
-most ``_MAX_BATCH``):
-
-1. Draw the samples (:func:`camgeo.robust.sampling.draw_samples`) and solve
-   them all in one call; samples with no model are counted as degenerate.
-2. **Early rejection** on subsets (the bail-out test of Capel, "An
-   effective bail-out test for RANSAC consensus scoring", BMVC 2005, in
-   blocks): every hypothesis is scored on the first 32 points of a random
-   permutation of the data, drawn once per run (64 when the best ratio so
-   far is so low that no hypothesis could fail on 32: ``(1 - w)^32`` above
-   the test's level), then the survivors on the first 128, 512 and 2048.
-   With ``w`` the inlier ratio of the best
-   hypothesis so far (or of this batch's best on the points seen), a
-   hypothesis that is as good has ``Binomial(b, w)`` inliers among b points;
-   after each block, those with fewer inliers than the 0.1 % quantile of that
-   law are dropped, so a hypothesis as good as the best survives all the
-   tests with probability above 99.6 %. Of the survivors, at most
-   ``_MAX_SURVIVORS`` (the best on the points seen) are scored on all points.
-   Why this test: it needs one array of subset errors per block, which is
-   what vectorized scoring computes anyway, and only the running inlier
-   ratio; the exact binomial quantile (rather than Capel's normal
-   approximation) makes even the first 32-point block decisive at high
-   outlier ratios, where nearly every hypothesis has no inlier there. SPRT
-   (Matas & Chum 2005) decides point by point, a sequential loop that does
-   not vectorize, and needs the probability that a point is consistent
-   with a *bad* model, which must be estimated as it runs; the T(d,d) test
-   with a small d rejects good hypotheses too often at high outlier ratios,
-   where hypotheses are what cost the most.
-3. **MSAC scoring** (Torr & Zisserman 2000): the cost of a hypothesis is
-   ``sum_i min(e_i^2, threshold^2)``, lower is better; inliers are the points
-   with ``e_i^2 < threshold^2``.
-4. A hypothesis with a lower cost than the best so far becomes the best.
-   **Local optimization** (Lebeda, Matas & Chum, "Fixing the locally
-   optimized RANSAC", BMVC 2012) refits the batch's hypothesis with the
-   most inliers, when no hypothesis before it had as many, to its inliers
-   with the estimator's ``refine``, up to ``_LO_ITERATIONS`` times while the
-   cost decreases; the refit becomes the best when its cost is lower.
-   Deciding on the unrefined inlier count (as PoseLib does) keeps the
-   refitted best from shutting out every unrefined hypothesis of a better
-   basin, which happens on noisy data where refits gain a lot. A hypothesis
-   whose inliers are nearly all (``_LO_SAME_BASIN``) inliers of the last
-   refitted model is not refitted again: it lies in the same basin. Two
-   options make the local optimization stronger for noisy minimal models
-   (the epipolar estimators use them): ``lo_inner_samples`` minimal samples
-   drawn among the points within ``lo_threshold_factor`` thresholds of the
-   hypothesis (the inner RANSAC of Chum, Matas & Kittler's LO-RANSAC, 2003),
-   and refits on the points within a threshold that shrinks from
-   ``lo_threshold_factor`` times the threshold to the threshold (Lebeda et
-   al.'s iterative least squares); both only for hypotheses that chance
-   cannot explain. Where the estimator gives ``score``, the inner samples
-   are scored with the cost to beat as bound.
-5. **Adaptive stopping**: with k inliers of N for the best model, a sample
-   is all-inlier with probability ``P = prod_{i<m} (k - i) / (N - i)``; after
-   ``log(1 - confidence) / log(1 - P)`` samples, one all-inlier sample has
-   been drawn with probability ``confidence``. The loop stops there (but not
-   before ``min_iterations``), or at ``max_iterations``.
-6. **Honesty**: the result reports ``log10_nfa`` (the a-contrario number of
-   false alarms of the best consensus) and ``confidence`` (the stopping
-   rule read backwards: the probability that an all-inlier sample was
-   drawn); ``success`` needs NFA <= 1 and, with ``require_confidence``, the
-   confidence asked for. A run cut off by ``max_iterations`` is a failure
-   with the reason, never a model that might be a partial consensus.
-
-Randomness comes only from ``rng``: a seed reproduces a run exactly.
+See docs/solvers.md, "The RANSAC engine" (the protocol with a sample estimator, the loop).
 """
 
 from __future__ import annotations
@@ -211,7 +55,10 @@ _LO_SAME_BASIN = 0.95
 
 @runtime_checkable
 class Estimator(Protocol):
-    """What the RANSAC engine needs of a problem (see the module docstring for each member)."""
+    """What the RANSAC engine needs of a problem.
+
+    Each member, with a sample estimator: docs/solvers.md, "The RANSAC engine".
+    """
 
     sample_size: int
     num_data: int
@@ -383,7 +230,7 @@ def ransac(
     ----------
     estimator : Estimator
         The problem: data, minimal solver, residuals (the protocol of the
-        module docstring).
+        docs/solvers.md, "The RANSAC engine").
     threshold : float
         Inlier threshold, > 0, in the unit of the estimator's residuals
         (pixels for the pose and epipolar estimators).
@@ -448,7 +295,7 @@ def ransac(
     Notes
     -----
     The algorithm and the choice of early rejection are described in the
-    module docstring (:mod:`camgeo.robust._ransac`).
+    docs/solvers.md, "The RANSAC engine" (:mod:`camgeo.robust._ransac`).
     """
     if not isinstance(estimator, Estimator):
         raise TypeError(

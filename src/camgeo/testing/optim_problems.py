@@ -1,22 +1,11 @@
 """Seeded sample problems with ground truth, for the optimizer's tests, docs and benchmarks.
 
-Each builder returns a :class:`SampleProblem`: the :class:`~camgeo.optim.Problem`,
-the true values it was made from, and (for problems whose blocks are all
-Euclidean) the same residuals as flat functions for
-``scipy.optimize.least_squares`` through :func:`scipy_functions`, so that the
-two optimizers can be compared on the same residuals and the same start.
+Each builder returns a :class:`SampleProblem`: the :class:`~camgeo.optim.Problem`, the
+true values, and (for all-Euclidean problems) the same residuals for
+``scipy.optimize.least_squares`` through :func:`scipy_functions`. The builders:
+:func:`curve_fit`, :func:`calibration_like` and :func:`bundle_adjustment_like`.
 
-- :func:`curve_fit`: ``y = a * exp(-b * t) + c``, one block, one-dimensional
-  residuals, optional outliers;
-- :func:`calibration_like`: one shared block of 9 intrinsics (fx, fy, cx, cy,
-  k1, k2, p1, p2, k3: a pinhole camera with Brown-Conrady distortion) and one
-  pose per view of a planar grid target, the shape of a camera calibration;
-- :func:`bundle_adjustment_like`: camera poses and 3D points observed by a
-  pinhole camera of known intrinsics, the shape of a bundle adjustment.
-
-Poses are ``cam_from_target`` / ``cam_from_world``, either ``Pose`` blocks
-with the left SE(3) update (``poses="se3"``) or Euclidean 6-vectors
-``(rotvec, translation)`` (``poses="rvec"``, what SciPy can optimize).
+See docs/testing.md, "Sample least-squares problems".
 """
 
 from __future__ import annotations

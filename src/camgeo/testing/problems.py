@@ -1,34 +1,11 @@
 """Seeded random estimation problems with their ground truth: two-view and PnP.
 
-Each problem is drawn from a seed with a point count, an outlier ratio, a
-noise level and a degeneracy, and returns the inputs an estimator takes, the
-true pose and the true inlier mask, for tests and benchmarks of the robust
-estimators (issue 14: "never a wrong answer called success").
+Each problem is drawn from a seed with a point count, an outlier ratio, a noise level and
+a degeneracy, and returns the inputs an estimator takes, the true pose and the true
+inlier mask, for the tests and benchmarks of the robust estimators. Outliers lie at
+least ``max(8 noise_px, 4)`` px from anything consistent with the truth.
 
-Geometry. One pinhole camera (``focal_px``, ``image_size``, principal point
-at the image centre) sees points at depths 4 to 8 (length units) through
-pixels drawn uniformly over its image (a 10 px margin kept). Inliers are the
-true projections plus Gaussian noise of ``noise_px`` per coordinate.
-Outliers (``round(outlier_ratio * num_points)`` of them, at random
-positions) get a pixel drawn uniformly over the image, redrawn until it lies
-at least ``max(8 noise_px, 4)`` px from any place consistent with the truth:
-for PnP from the point's true projection, for two views from the epipolar
-line of its first pixel in the second image (from the first pixel's image
-under the rotation, for ``"pure_rotation"``, where there is no epipolar line).
-
-Degeneracies:
-
-- ``"none"``: points fill the frustum; two views 1 unit apart (a sixth of
-  the mean depth), rotated by up to 0.2 rad.
-- ``"planar"``: the points lie on one plane, tilted by up to 40 degrees
-  from facing the (first) camera.
-- ``"pure_rotation"`` (two views): the second camera turns about the
-  first's centre; no translation, so no relative pose beyond the rotation.
-- ``"tiny_baseline"`` (two views): the views are 0.01 units apart, a
-  parallax under a pixel at the default focal length.
-- ``"duplicates"``: the inliers are exact copies (pixels too) of a few
-  distinct correspondences: 3 for PnP (which then has up to four exact
-  poses), 4 for two views (fewer than the five a relative pose needs).
+See docs/testing.md, "Random estimation problems" (the camera, the outliers, each degeneracy).
 """
 
 from __future__ import annotations
@@ -245,7 +222,7 @@ def make_two_view_problem(
     noise_px : float
         The standard deviation of the inliers' noise per pixel coordinate, >= 0.
     degeneracy : {"none", "planar", "pure_rotation", "tiny_baseline", "duplicates"}
-        See the module docstring.
+        See docs/testing.md, "Random estimation problems".
     image_size : (int, int)
     focal_px : float
 
@@ -339,8 +316,8 @@ def make_pnp_problem(
     noise_px : float
         The standard deviation of the inliers' noise per pixel coordinate, >= 0.
     degeneracy : {"none", "planar", "duplicates"}
-        See the module docstring (``"pure_rotation"`` and ``"tiny_baseline"``
-        are two-view notions).
+        See docs/testing.md, "Random estimation problems" (``"pure_rotation"``
+        and ``"tiny_baseline"`` are two-view notions).
     image_size : (int, int)
     focal_px : float
 

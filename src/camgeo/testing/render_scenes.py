@@ -1,24 +1,12 @@
 """Textured synthetic scenes with known geometry, rendered from seeded cameras of any model.
 
-For the tests of matching, two-view geometry, pose estimation and warping,
-and for the examples: every scene is a set of textured meshes at known
-poses, so each rendered pixel comes with its exact depth, its 3D point and
-where it lands in another view.
+For the tests of matching, two-view geometry, pose estimation and warping, and for the
+examples: every scene is a set of textured meshes at known poses, so each rendered pixel
+comes with its exact depth, its 3D point and where it lands in another view
+(:func:`textured_plane_scene`, :func:`textured_box_scene`, :func:`random_camera_poses`,
+:func:`render_views`, :func:`make_rendered_scene`, :func:`transfer_pixels`).
 
-- :func:`textured_plane_scene`: one textured board in the world plane z = 0
-  (a homography between any two views).
-- :func:`textured_box_scene`: a textured ground plane and textured boxes
-  standing on it at seeded poses (depth discontinuities, occlusions).
-- :func:`random_camera_poses`: seeded ``cam_from_world`` looking at a scene
-  from above its ground (world z up, OpenCV camera axes).
-- :func:`render_views` / :func:`make_rendered_scene`: images (uint8 RGB),
-  depth maps (z-depth and distance along the ray) and masks for those cameras,
-  any camera model (pinhole, distorted, fisheye).
-- :func:`transfer_pixels`: ground-truth correspondences between two views,
-  occlusions excluded.
-
-Every generator takes ``rng`` (a ``numpy.random.Generator``, a seed or
-None) and is reproducible with a seed.
+See docs/testing.md, "Rendered scenes".
 """
 
 from __future__ import annotations

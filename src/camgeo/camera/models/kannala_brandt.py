@@ -2,54 +2,15 @@
 
 Equations (camera frame x right, y down, z forward; a point ``(x, y, z)``)::
 
-    r       = sqrt(x^2 + y^2)
-    theta   = atan2(r, z)                                   angle from the optical axis
+    r = sqrt(x^2 + y^2),   theta = atan2(r, z)
     theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)
-    (xd, yd) = theta_d / r * (x, y)                         distorted normalized coordinates
-    u = fx xd + skew yd + cx,    v = fy yd + cy             pixels
+    (xd, yd) = theta_d / r * (x, y),   u = fx xd + skew yd + cx,  v = fy yd + cy
 
-Reference: J. Kannala and S. S. Brandt, "A generic camera model and
-calibration method for conventional, wide-angle, and fish-eye lenses",
-IEEE TPAMI 28(8), 2006 (the radial polynomial in theta, its first four
-terms); OpenCV's ``cv::fisheye`` documentation (the same model with
-``theta = atan(r / z)``, COLMAP's ``OPENCV_FISHEYE``).
+Reference: Kannala and Brandt, "A generic camera model and calibration method for
+conventional, wide-angle, and fish-eye lenses", IEEE TPAMI 28(8), 2006. Valid while
+``theta_d`` increases (``theta < max_angle``); unlike ``cv2.fisheye`` it sees past 90 degrees.
 
-Where the model is valid. The pixel radius ``theta_d`` is a polynomial in
-the angle: a point is in the field of view while that polynomial is still
-increasing, ``theta < theta_max`` where ``theta_max`` is the first root of
-``d theta_d / d theta`` in (0, pi), or pi when there is none (found once per
-model, :attr:`KannalaBrandtModel.max_angle`). Past it, two angles share a
-pixel radius and the lens map is not invertible: :meth:`project` marks such
-points invalid and :meth:`unproject` marks invalid the pixels whose distorted
-radius reaches ``theta_d(theta_max)`` (:attr:`max_distorted_radius`). Unlike
-``cv2.fisheye.projectPoints``, which computes ``theta = atan(r / z)`` and so
-mirrors points more than 90 degrees from the axis back into the front
-hemisphere, the angle here is ``atan2(r, z)``: a lens that sees past 90
-degrees projects such points where the lens images them, and
-:meth:`unproject` returns rays with ``z < 0`` for them. The point straight
-behind the camera (``theta = pi``) and the camera centre are always invalid.
-
-:meth:`distort` and :meth:`undistort` map between the normalized plane z = 1
-and the distorted normalized coordinates; the plane holds only directions
-less than 90 degrees from the axis, so ``undistort`` marks invalid every
-distorted point whose angle is 90 degrees or more.
-
-Numerics. Near the optical axis ``theta / r = atan(t) / (t z)`` with
-``t = r / z`` is evaluated by its series in ``t^2``, so that projection and
-its derivatives are exact and finite at ``r = 0`` (torch gradients too). The
-inverse of the angle polynomial is a Newton iteration kept inside the
-bracket ``[0, theta_max]`` where the polynomial is monotone (bisection where
-a Newton step would leave it), run to rounding without gradients, then one
-Newton step with gradients gives the exact derivatives (implicit function
-theorem).
-
-Implementation. Float64 NumPy calls on a float64 model with one set of
-intrinsics run the compiled kernels of ``cpp/camera/kannala_brandt.h``
-(``camgeo._core.camera.KannalaBrandt``, one per model): the same formulas in
-the same order, the same iteration, tolerance and validity rules, each point
-stopping its iteration on its own. Torch, float32 and batched models take the
-array-API code of this module, which is also the reference the tests hold the
-kernels to (``with camgeo._compiled.references():``).
+See docs/cameras.md, "The Kannala-Brandt fisheye model".
 """
 
 from __future__ import annotations
@@ -241,12 +202,13 @@ class KannalaBrandtModel(CameraModel):
     skew : bool
         Whether the model has a skew parameter (OpenCV's fisheye ``alpha``).
 
-    The model is valid for angles from the optical axis below
-    :attr:`max_angle` (see the module docstring); a lens that sees past 90
-    degrees is modelled there too, unlike ``cv2.fisheye``. :meth:`distort` and
-    :meth:`undistort` work on the normalized plane z = 1, which holds only the
-    directions less than 90 degrees from the axis: ``undistort`` marks invalid
-    the distorted points of directions at 90 degrees or more.
+    The model is valid for angles from the optical axis below :attr:`max_angle`
+    (see docs/cameras.md, "The Kannala-Brandt fisheye model"); a lens that sees
+    past 90 degrees is modelled there too, unlike ``cv2.fisheye``.
+    :meth:`distort` and :meth:`undistort` work on the normalized plane z = 1,
+    which holds only the directions less than 90 degrees from the axis:
+    ``undistort`` marks invalid the distorted points of directions at 90
+    degrees or more.
 
     Examples
     --------

@@ -2,104 +2,16 @@
 
 Equations (camera frame x right, y down, z forward; a point ``(X, Y, Z)``)::
 
-    x = X / Z,  y = Y / Z,  s = x^2 + y^2                          the normalized plane
-    f  = (1 + k1 s + k2 s^2 + k3 s^3) / (1 + k4 s + k5 s^2 + k6 s^3)   radial factor
-    x" = x f + 2 p1 x y + p2 (s + 2 x^2) + s1 s + s2 s^2               the lens, before the tilt
-    y" = y f + p1 (s + 2 y^2) + 2 p2 x y + s3 s + s4 s^2
-    [X3, Y3, W] = T(tau_x, tau_y) [x", y", 1],  xd = X3 / W,  yd = Y3 / W   tilted sensor
-    u = fx xd + skew yd + cx,   v = fy yd + cy                       pixels
+    x = X / Z,  y = Y / Z,  s = x^2 + y^2
+    f  = (1 + k1 s + k2 s^2 + k3 s^3) / (1 + k4 s + k5 s^2 + k6 s^3)
+    x" = x f + 2 p1 x y + p2 (s + 2 x^2) + s1 s + s2 s^2, y" likewise
+    (xd, yd) = tilt(tau_x, tau_y) of (x", y"),   u = fx xd + skew yd + cx,  v = fy yd + cy
 
-with the distortion coefficients in OpenCV's order, 0, 4, 5, 8, 12 or 14 of
-them: ``k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tau_x tau_y]]]]`` (Brown-Conrady
-radial and tangential, the rational denominator, thin prism, tilted sensor);
-absent ones are zero. ``T`` is OpenCV's ``computeTiltProjectionMatrix``, which
-multiplies out to ``[[cx, 0, 0], [-sx sy, cy, 0], [sy, -sx cy, cx cy]]`` with
-``cx = cos(tau_x)``, ``sx = sin(tau_x)``, ``cy = cos(tau_y)``, ``sy = sin(tau_y)``.
-References: D. C. Brown, "Decentering distortion of lenses", Photogrammetric
-Engineering 32(3), 1966; OpenCV's calib3d documentation (the rational, thin
-prism and tilt terms). Every derivative below is one line of the chain rule;
-``tests/camera/test_pinhole.py`` checks them against central differences and
-``tests/reference/test_opencv_pinhole.py`` against the Jacobian of
-``cv2.projectPoints``.
+Coefficients in OpenCV's order (0, 4, 5, 8, 12 or 14 of them). References: Brown,
+"Decentering distortion of lenses", 1966; OpenCV's calib3d documentation. Valid where
+``Z > 0`` and the lens map is one-to-one (``r < r_max``); the masks say where.
 
-Skew. ``skew`` is ``K[0, 1]``, off by default. OpenCV ignores ``K[0, 1]``:
-``cv2.projectPoints`` and ``cv2.undistortPoints`` (measured on OpenCV 5.1)
-give the same pixels with and without it, and ``cv2.calibrateCamera`` never
-estimates it, so a model with non-zero skew agrees with OpenCV only once the
-skew is removed.
-
-Where the model is valid (the masks of :meth:`project` and :meth:`unproject`).
-The lens map ``(x, y) -> (xd, yd)`` is inverted on the connected region around
-the principal point where it stays one-to-one with a positive Jacobian
-determinant, so that ``project`` and ``unproject`` are inverse bijections
-between their valid sets:
-
-- *Radial lenses* (no tangential or prism term, tilt allowed): the map is
-  ``p -> p f(s)``, whose Jacobian has eigenvalues ``f`` and ``g'(r)``, the
-  derivative of the radial curve ``g(r) = r f(r^2)``. The region is exactly
-  the disc ``r < r_max`` where ``r_max`` is the first positive root of
-  ``g'`` (numerator ``N D + 2 s (N' D - N D')``) or of the denominator ``D``
-  (a rational lens whose denominator vanishes), found once per model from the
-  polynomial roots; ``r_max`` is infinite when neither has a positive root.
-  The pixels that can be unprojected are those whose distorted radius is
-  below ``g(r_max)``.
-- *Tangential and thin-prism terms* (a conservative disc): their Jacobian
-  ``J_T`` grows like ``r`` and ``r^3``. On the disc where
-  ``min(f, g') > b(r)``, with ``b(r) = c1 r + c3 r^3`` a bound on the spectral
-  norm of ``J_T`` (Frobenius norm of its linear part, maximized over the
-  direction, plus the exact norm of its cubic part), the symmetric part of the
-  Jacobian is positive definite; a map with a positive definite symmetric
-  part on a convex set is one-to-one there (``(F(p) - F(q)) . (p - q) > 0``)
-  with a positive determinant. ``r_max`` is then the first positive root of
-  ``N - b D``, ``Q - b D^2`` or ``D``, polynomials in ``r``. The disc is
-  inside the exact region, smaller than the radial lens's disc by 0 to 0.5 %
-  for realistic coefficients (1 % on a folding lens with p1 = -p2 = 1e-3,
-  whose radial curve flattens slowly towards its fold); the bound is exact
-  (``b = 0``) for a radial lens.
-- *Tilt*: ``T`` is a projective map, one-to-one with a positive determinant
-  on the half plane ``W > 0``; it is inverted in closed form, and a point
-  with ``W <= 0`` is invalid.
-
-A point with ``Z <= 0``, or whose normalized radius is ``r_max`` or more, is
-invalid in :meth:`project`; its pixel is the principal point (a finite
-placeholder) and its Jacobians are zero.
-
-Undistortion (exact). :meth:`undistort` and :meth:`unproject` invert the tilt in
-closed form, then solve the lens map for the point on the normalized plane.
-The initial guess comes from a table of the inverse radial curve, built once
-per model (8192 entries in the squared distorted radius, linear
-interpolation: 1e-6 relative on ordinary lenses, 1e-4 on the strong rational
-lens of ``camgeo.testing``). A radial lens then takes two Newton steps on the
-scale ``c = r / rho`` of the radial equation ``c N(c^2 rho^2) - D(c^2 rho^2) = 0``;
-a lens with tangential or prism terms first removes those terms from the
-target to first order and takes the table again (good to ~1e-5), then two
-Newton steps on the 2-D map. Every result is checked: a pixel is valid only
-if the residual of the lens map at the returned point is within ``64 eps``
-relative to ``1 + |target|`` (1.4e-14 in float64, about 1e-11 px for a
-700 px focal length) and the point lies inside the valid disc. The few
-pixels that two steps do not settle (near the fold, beyond the table, far
-outside any image) continue with a bracketed Newton iteration (bisection
-where Newton would leave the bracket ``[0, r_max]`` on which the radial
-curve is monotone) or, for 2-D maps, a damped Newton iteration; a pixel that
-still has not converged is invalid, never a wrong ray marked valid. So far
-out that the residual cannot be certified in the dtype (e.g. next to the pole
-of a rational denominator), pixels are invalid too.
-
-Speed (NumPy). Large inputs are evaluated in blocks of 8192 points so that
-the temporaries stay in the cache and below the size at which every new
-array costs page faults (2-5 times faster than whole arrays, measured in
-``benchmarks/bench_cameras.py``). Float64 NumPy inversions of unbatched models
-run a compiled kernel of the same algorithm (C++, ``cpp/camera/pinhole_inverse.cpp``:
-every point certified as in the reference, about 5 times faster); the array-API
-code here stays the reference and the torch path, and the tests hold the two to the
-same answers.
-
-Gradients (torch). The Newton iterations run without gradients; one more
-Newton step with gradients, ``p = p* - J^-1 (F(p*) - target)``, gives the
-derivatives of the implicit function theorem, ``dp = J^-1 (d target - dF)``,
-exactly at convergence (first derivatives only). :meth:`project` is
-differentiable as written: masked points are moved to the principal point
-before any division, so that no gradient becomes NaN.
+See docs/cameras.md, "The pinhole model and OpenCV's distortion".
 """
 
 from __future__ import annotations
@@ -568,7 +480,7 @@ class PinholeModel(CameraModel):
     the distortion coefficients in OpenCV's order
     ``k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tau_x tau_y]]]]`` (tilt angles in
     radians). The equations, the valid region and the undistortion are in the
-    module docstring.
+    docs/cameras.md, "The pinhole model and OpenCV's distortion".
 
     Parameters
     ----------
@@ -760,7 +672,8 @@ class PinholeModel(CameraModel):
     def max_normalized_radius(self) -> np.ndarray:
         """Radius on the normalized plane (..., NumPy) inside which the lens map is inverted.
 
-        ``inf`` where the map is invertible everywhere; see the module docstring.
+        ``inf`` where the map is invertible everywhere; see docs/cameras.md,
+        "The pinhole model and OpenCV's distortion".
         """
         return self._get_limits().radius_max.reshape(self.shape)
 

@@ -1,24 +1,15 @@
 """The calibrated five-point relative pose solver (essential matrices from 5 ray pairs).
 
-Solves ``y2_i^T E y1_i = 0`` (i = 1..5) with ``E`` essential: ``det E = 0``
-and ``2 E E^T E - tr(E E^T) E = 0``. ``E = [t]_x R`` for the relative pose
-``X_cam2 = R X_cam1 + t`` (``cam2_from_cam1``); :func:`camgeo.epipolar.recover_relative_pose`
-turns an ``E`` into that Pose.
+Solves ``y2_i^T E y1_i = 0`` (i = 1..5) with ``E`` essential, ``E = [t]_x R`` for
+``X_cam2 = R X_cam1 + t`` (``cam2_from_cam1``). Up to 10 real solutions.
 
-Method: H. Stewenius, C. Engels, D. Nister, "Recent developments on direct
-relative orientation", ISPRS J. Photogrammetry 60(4), 2006 (Groebner basis by
-one Gauss-Jordan elimination of the 10 x 20 constraint matrix, and the
-eigenvectors of a 10 x 10 action matrix); the constraints are those of
-D. Nister, "An efficient solution to the five-point relative pose problem",
-PAMI 26(6), 2004. ``E = x X + y Y + z Z + W`` with ``X, Y, Z, W`` a basis of
-the null space of the 5 x 9 epipolar system.
+Method: H. Stewenius, C. Engels, D. Nister, "Recent developments on direct relative
+orientation", ISPRS J. Photogrammetry 60(4), 2006; constraints of D. Nister, PAMI 26(6), 2004.
 
-Preconditions: rays of any nonzero length (unit bearings from ``unproject``;
-they may point backwards: fisheye rays work), five correspondences per
-sample, in general position. Up to 10 real solutions. Degenerate samples
-(repeated rays, a rank-deficient system, a singular elimination) have none.
-Vectorized over samples: one call solves S samples with batched SVDs,
-solves and eigen-decompositions.
+Preconditions: rays of any nonzero length (fisheye rays work), five correspondences per
+sample in general position; degenerate samples have no solution. Vectorized over samples.
+
+See docs/solvers.md, "The five-point solver".
 """
 
 from __future__ import annotations

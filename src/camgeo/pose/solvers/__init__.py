@@ -2,27 +2,16 @@
 Lives here: one solver per file, on unit rays (any camera model), returning ``cam_from_world``.
 Not here: the RANSAC estimator, refinement and ``find_camera_pose`` (``camgeo.pose``).
 
-How to add a solver (the recipe, after PoseLib's ``solvers/``):
+How to add a solver (after PoseLib's ``solvers/``):
 
-1. Write ``pose/solvers/_<name>.py`` (private, so that the function exported
-   here does not hide the module: ``camgeo.pose.solvers._<name>`` stays
-   reachable): open it with the equation it solves, the paper and its
-   preconditions, then the one public function. It takes
-   ``rays_cam`` and ``points_world`` (validated with
-   ``_common.check_correspondences``, which raises "<name> needs exactly k
-   correspondences; got m") and returns ``cam_from_world`` poses: a minimal
-   solver vectorized over samples returns :class:`PoseSolutions` (padded,
-   with ``num_solutions``) and offers a ``<name>_kernel`` for the RANSAC
-   estimators (a C++ kernel goes in ``cpp/pose/<name>.{h,cpp}``, opened the
-   same way, and is bound in ``cpp/pose/bindings.cpp``); a non-minimal one
-   returns :class:`PnPResult` (``success``, ``reason`` for degenerate data,
-   never an exception).
-2. Export it here and add its row to ``docs/solvers.md`` (correspondences,
-   maximum number of solutions, assumptions, reference, measured time).
-3. Test it in ``tests/pose/test_solvers.py`` the PoseLib way (ground truth
-   among the solutions, every solution satisfies the constraints, the count
-   within the documented maximum, degenerate data), against OpenCV or
-   PoseLib in ``tests/reference/``, and time it in ``benchmarks/bench_pose.py``.
+1. Write ``pose/solvers/_<name>.py``, opened with the equation, the paper and the
+   preconditions, then the one public function (``rays_cam``, ``points_world`` in;
+   :class:`PoseSolutions` or :class:`PnPResult` out).
+2. Export it here and add its row to ``docs/solvers.md``.
+3. Test it in ``tests/pose/test_solvers.py`` the PoseLib way and time it in
+   ``benchmarks/bench_pose.py``.
+
+See docs/solvers.md, "Adding an absolute-pose solver", for the whole recipe.
 """
 
 from camgeo.pose.solvers._common import PnPResult, PoseSolutions

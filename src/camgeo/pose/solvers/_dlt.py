@@ -1,28 +1,15 @@
 """DLT: the camera pose from n >= 6 rays and non-coplanar world points, linearly.
 
-Solves ``lambda_i * y_i = P @ [x_i; 1]`` for the 3 x 4 matrix ``P``, up to
-scale, then ``P ~ [R | t]`` gives ``cam_from_world``, a
-:class:`~camgeo.lie.Pose` (never a bare R, t).
+Solves ``lambda_i * y_i = P @ [x_i; 1]`` for the 3 x 4 matrix ``P`` up to scale, then
+``P ~ [R | t]`` gives ``cam_from_world``, a :class:`~camgeo.lie.Pose`.
 
-Method: the direct linear transformation (Hartley & Zisserman, *Multiple
-View Geometry*, 2nd ed., sec. 7.1, algorithm 7.1) on calibrated rays.
-Each ray gives two linear equations ``b_r^T P [x_i; 1] = 0``, with ``b_1,
-b_2`` the unit vectors orthogonal to the ray ``y_i`` (on the normalized
-image plane these are H&Z's equations (7.2); on rays they hold for any
-camera model). The world points are first normalized (centroid at the
-origin, RMS distance sqrt(3), H&Z sec. 4.4.4); ``P`` is the right
-singular vector of the smallest singular value of the 2n x 12 system.
-Since the rays are calibrated, the left 3 x 3 block of ``P`` is a scaled
-rotation: its nearest rotation (SVD, sign chosen so that ``det > 0``) is
-``R`` and the translation is the last column divided by the mean
-singular value. The DLT minimizes an algebraic error: refine its pose
-(``camgeo.pose.refine``) when accuracy matters.
+Method: the direct linear transformation (Hartley & Zisserman, *Multiple View
+Geometry*, 2nd ed., sec. 7.1) on calibrated rays; it minimizes an algebraic error.
 
-Preconditions: n >= 6 correspondences and world points that do not lie on
-one plane (for coplanar points the system has a family of solutions: use
-IPPE or EPnP); the result has ``success=False`` for coplanar, collinear or
-coincident points, for a rank-deficient system, and for a best fit with the
-points behind the camera.
+Preconditions: n >= 6 points not on one plane; ``success=False`` for coplanar, collinear
+or coincident points, a rank-deficient system, or a fit behind the camera.
+
+See docs/solvers.md, "DLT".
 """
 
 from __future__ import annotations

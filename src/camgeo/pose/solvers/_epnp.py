@@ -1,34 +1,16 @@
 """EPnP: the camera pose from n >= 4 rays and world points, planar or not, in O(n).
 
-Solves ``lambda_i * y_i = R @ x_i + t`` for ``(R, t)`` (returned as
-``cam_from_world``, a :class:`~camgeo.lie.Pose`), in least squares for
-n > 4 and noisy data, with ``y_i`` unit rays in the camera frame.
+Solves ``lambda_i * y_i = R @ x_i + t`` for ``(R, t)`` (returned as ``cam_from_world``),
+in least squares for n > 4 and noisy data, with ``y_i`` rays in the camera frame.
 
-Method (V. Lepetit, F. Moreno-Noguer and P. Fua, "EPnP: An Accurate O(n)
-Solution to the PnP Problem", IJCV 81(2), 2009): every world point is an
-affine combination ``x_i = sum_j alpha_ij c_j`` of four control points
-``c_j`` (three for a planar target: the centroid and the principal axes,
-scaled by the RMS spread along them), so the camera-frame control points
-``c_j^cam`` (12 unknowns, 9 when planar) satisfy two linear equations per
-ray, ``b_r . sum_j alpha_ij c_j^cam = 0`` for the two unit vectors ``b_1,
-b_2`` orthogonal to ``y_i`` (the paper writes them on the normalized image
-plane; on rays the same equations hold for any camera model, fisheye
-included). The solution is a combination ``sum_k beta_k v_k`` of the right
-singular vectors of the smallest singular values of that system; the
-betas follow from the distances between control points, which the pose
-preserves: closed-form approximations for one, two and three vectors
-(the paper's linearization, section 3.3), each refined by Gauss-Newton on
-all the betas (section 3.4, four betas, three when planar). Each
-candidate's camera points give ``(R, t)`` by absolute orientation (Kabsch),
-and the candidate whose points lie closest to their rays wins.
+Method: V. Lepetit, F. Moreno-Noguer and P. Fua, "EPnP: An Accurate O(n) Solution to
+the PnP Problem", IJCV 81(2), 2009, on rays (any camera model), with Gauss-Newton on
+the betas.
 
-Preconditions: n >= 4 correspondences, the world points neither
-coincident nor collinear (else a result with ``success=False``); planar
-targets are detected (smallest RMS spread below 1e-9 of the largest) and
-use three control points. For n = 4 non-planar points the system has a
-four-dimensional null space and the answer rests on the Gauss-Newton
-step; five or more points are better conditioned. The rays need not be
-unit length (they are normalized).
+Preconditions: n >= 4, the world points neither coincident nor collinear (else
+``success=False``); planar targets are detected and use three control points.
+
+See docs/solvers.md, "EPnP".
 """
 
 from __future__ import annotations
@@ -81,7 +63,7 @@ def epnp(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPR
 
     Notes
     -----
-    The method, its reference and preconditions are in the module docstring.
+    The method, its reference and preconditions are in docs/solvers.md, "EPnP".
     On noise-free data with N >= 5 it recovers the pose to rounding.
 
     Examples

@@ -1,38 +1,17 @@
 """IPPE: the two candidate poses of a planar target from n >= 4 rays, and the square-marker case.
 
-Solves ``lambda_i * y_i = R @ x_i + t`` for world points ``x_i`` on a plane,
-``y_i`` unit rays in the camera frame; ``(R, t)`` is returned as
-``cam_from_world``, a :class:`~camgeo.lie.Pose`. A plane seen in
-perspective has two poses that explain it almost equally well when it is
-small or far (the flip ambiguity): both are returned, ranked by error.
+Solves ``lambda_i * y_i = R @ x_i + t`` for world points ``x_i`` on a plane, ``y_i`` unit
+rays in the camera frame; ``(R, t)`` is returned as ``cam_from_world``. Both poses of the
+flip ambiguity are returned, ranked by RMS angular error.
 
-Method (T. Collins and A. Bartoli, "Infinitesimal Plane-Based Pose
-Estimation", IJCV 109(3), 2014): the homography ``H`` from the plane's own
-coordinates (centred at the points' centroid) to the normalized image
-plane is estimated (the normalized DLT, :func:`camgeo.homogeneous.homography_dlt`;
-for the square marker a closed form), and its value ``v`` and Jacobian
-``J`` at the plane's origin determine the rotation up to the two-fold
-ambiguity in closed form (the paper's section 4): with ``R_v`` the
-rotation taking the optical axis to ``(v, 1)``,
-``A = ([I | -v] R_v[:, :2])^-1 J``, ``gamma`` the largest singular value of
-``A``, ``R22 = A / gamma``, and ``b`` with ``b b^T = I - R22^T R22``, the
-rotations are ``R_v [[R22, +-c], [+-b^T, .]]`` completed to rotation matrices.
-Each rotation's translation is the least-squares solution of the rays'
-line constraints, ``sum_i (I - y_i y_i^T) (R x_i + t) = 0``, and the two
-poses are ranked by RMS angular error (OpenCV's ``SOLVEPNP_IPPE`` ranks by
-reprojection error; on noise-free data they agree).
+Method: T. Collins and A. Bartoli, "Infinitesimal Plane-Based Pose Estimation", IJCV
+109(3), 2014, in a virtual camera whose axis is the mean ray (fisheye rays work).
 
-camgeo's difference, for any camera model: the normalized image plane is
-taken in a virtual camera rotated so that its optical axis is the mean ray,
-so that rays far from the real optical axis (a fisheye's) work; the
-precondition is that every ray lies within 90 degrees of the mean ray.
+Preconditions: at least 4 coplanar, non-collinear points (else ``success=False``); every
+ray within 90 degrees of the mean ray. ``ippe_square`` takes a square marker's corners
+in OpenCV's ``SOLVEPNP_IPPE_SQUARE`` order.
 
-Preconditions: the world points are coplanar (their smallest RMS spread
-below 1e-9 of the largest), at least 4 of them, not collinear; else the
-result has ``success=False``. ``ippe_square`` takes the four corners of a
-square marker of side ``square_length`` in OpenCV's order
-(``SOLVEPNP_IPPE_SQUARE``): ``(-s/2, s/2, 0)``, ``(s/2, s/2, 0)``,
-``(s/2, -s/2, 0)``, ``(-s/2, -s/2, 0)``.
+See docs/solvers.md, "IPPE".
 """
 
 from __future__ import annotations

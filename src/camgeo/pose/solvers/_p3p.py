@@ -1,49 +1,16 @@
 """P3P: the camera pose from three rays and the three world points they observe.
 
-Solves ``lambda_i * y_i = R @ x_i + t``, i = 1, 2, 3, for the rotation ``R``,
-the translation ``t`` and the depths ``lambda_i > 0``, with ``y_i`` unit rays
-in the camera frame and ``x_i`` world points; ``(R, t)`` is returned as
-``cam_from_world``, a :class:`~camgeo.lie.Pose` (never a bare R, t). Up to
-four real solutions.
+Solves ``lambda_i * y_i = R @ x_i + t``, i = 1, 2, 3, with positive depths ``lambda_i``,
+``y_i`` unit rays in the camera frame and ``x_i`` world points; ``(R, t)`` is returned as
+``cam_from_world``, a :class:`~camgeo.lie.Pose`. Up to four real solutions.
 
-Method: Lambda Twist (M. Persson and K. Nordberg, "Lambda Twist: An Accurate
-Fast Robust Perspective Three Point (P3P) Solver", ECCV 2018). The depths
-satisfy three quadrics ``|lambda_i y_i - lambda_j y_j|^2 = |x_i - x_j|^2``;
-two homogeneous combinations ``D1 = a23 M12 - a12 M23`` and
-``D2 = a23 M13 - a13 M23`` (``a_ij = |x_i - x_j|^2``, ``M_ij`` the quadratic
-form of pair ij) span a pencil whose degenerate member ``D0 = D1 + g D2``
-(a root of the cubic ``det(D1 + g D2) = 0``) is a pair of planes through the
-origin of depth space; each plane cuts the quadrics in at most two
-directions, so the depths come from two quadratics, and Newton steps on
-the three quadrics refine them. The pose follows in closed form from
-the two triangles, ``R = Y X^-1`` with ``X = [x1 - x2, x1 - x3, (x1 - x2) x (x1 - x3)]``
-and ``Y`` the same of the camera-frame points ``lambda_i y_i``.
+Method: Lambda Twist (M. Persson and K. Nordberg, "Lambda Twist: An Accurate Fast
+Robust Perspective Three Point (P3P) Solver", ECCV 2018), in C++ (``cpp/pose/p3p.cpp``).
 
-Why Lambda Twist rather than Ding et al. (CVPR 2023, "Revisiting the P3P
-Problem"): both are accurate to rounding on well-posed problems; Ding et
-al.'s gain is speed from fewer branches and no refinement. Lambda Twist's
-final Newton refinement makes it the most accurate in Persson & Nordberg's
-comparison, which RANSAC and the tests of the solution count rely on, and
-its steps are all closed-form element-wise formulas (one cubic, a 3 x 3
-symmetric eigenproblem whose null vector is known, two quadratics, a fixed
-number of Newton steps).
+Preconditions: the world points not collinear, the rays distinct directions of any
+length (they are normalized); else no solution. Vectorized over samples.
 
-The solver is C++ (``cpp/pose/p3p.cpp``, one call per batch of problems:
-about 0.4 us per problem, threads for batches of thousands); its former
-vectorized NumPy twin is the oracle of ``tests/pose/test_p3p.py``, which
-holds the two to the same solutions.
-
-This implementation differs in how it picks the root of the cubic: every
-real root is computed (closed form, then Newton-polished) and the one whose
-degenerate conic is best conditioned (the two nonzero eigenvalues of
-``D0`` of opposite sign and closest in magnitude) is used, because a root
-for which ``D0`` is a pair of *complex* planes would lose the real solutions.
-
-Preconditions: the three world points are not collinear (else no
-solution is returned), the rays are distinct directions; the rays need not
-be unit length (they are normalized). Solutions with a depth <= 0 are
-discarded; so are those that do not satisfy the three distance equations
-to a relative 1e-8 after refinement (near-degenerate problems).
+See docs/solvers.md, "P3P".
 """
 
 from __future__ import annotations
@@ -92,7 +59,7 @@ def p3p(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PoseS
 
     Notes
     -----
-    Solves ``lambda_i y_i = R x_i + t`` (see the module docstring for the method
+    Solves ``lambda_i y_i = R x_i + t`` (see docs/solvers.md, "P3P" for the method
     and its reference). Every solution has positive depths and satisfies the
     three distance equations to rounding.
 

@@ -663,26 +663,11 @@ def sample_image(
       integer images of 4 bytes or more). Integer images are rounded half to
       even (NumPy's and torch's ``round``), then clipped.
     - Torch: differentiable with respect to (floating) images and, for
-      bilinear, the pixels (at integer coordinates the derivative is the
-      one-sided one from the right). Nearest sampling is piecewise constant:
-      its gradient with respect to the pixels is zero, not an approximation
-      of anything. float16 and bfloat16 images are interpolated in float32.
-    - The name: the call samples an image, and the image comes first
-      (data before cameras and options); the undistortion and warping functions are built
-      on it.
-    - The cv2.remap path turns coordinates into fixed point with 1/32 px
-      steps (OpenCV 4.x for every dtype; measured on OpenCV 5.1: still for
-      int16, while uint8, uint16 and float32 come out exact to rounding).
-      Each coordinate then moves by at most 1/64 px, so a sample differs
-      from the exact one by at most ``(dx + dy) / 64`` plus rounding, where
-      ``dx`` and ``dy`` are the largest differences between horizontally and
-      vertically adjacent pixels of its 2x2 footprint: for integer images, at
-      most ``(dx + dy) / 64 + 1`` gray levels from the exact rounded value,
-      so within 1 gray level wherever ``dx + dy < 32``; for float32 images
-      ``(dx + dy) / 64`` plus float32 rounding. Nearest sampling agrees exactly for float32 pixels;
-      float64 pixels are rounded to float32 for remap (within 1.2e-4 px at
-      2000 px), which can move a sample that lies that close to a rounding
-      boundary. ``tests/reference/test_opencv_remap.py`` checks these bounds.
+      bilinear, the pixels; nearest sampling has a zero gradient in the pixels.
+    - The cv2.remap path (``exact=False``) is within ``(dx + dy) / 64`` of the
+      exact kernel, ``dx``, ``dy`` the largest neighbour differences of the
+      2x2 footprint. See docs/warping.md, "sample_image: gradients and the
+      cv2.remap path".
 
     Examples
     --------

@@ -894,37 +894,11 @@ def optimal_new_camera(
 
     Notes
     -----
-    Where it matches OpenCV and where not (OpenCV 5.1):
-
-    - ``alpha``: OpenCV maps its undistorted rectangles onto the new image's
-      outermost pixel centres, ``fx = (W' - 1) / width``: the same here, for
-      both rectangles. It finds them from 32 points on the border of the
-      source's centre box, undistorted by ``cv2.undistortPoints`` with its
-      default 5 iterations, and takes the inner rectangle from the extremes
-      of each side. Here the border is walked pixel by pixel, the pixels are
-      unprojected exactly (OpenCV is up to tens of pixels off on strong
-      lenses), the inner rectangle is shrunk until every border pixel of the
-      new camera samples inside the source's centre box (so ``alpha=0``
-      truly leaves no fill), and pixels past a fold are cut off at the fold
-      (OpenCV undistorts them to wrong points). On mild lenses the two
-      agree to a fraction of a pixel (``tests/reference/``).
-    - ``balance``: OpenCV takes the midpoints ``(w / 2, 0)``, ``(w, h / 2)``,
-      ``(w / 2, h)``, ``(0, h / 2)`` (integer halves; ``w`` is one pixel past
-      the last column) and maps their mean to ``(w / 2, h / 2)``. Here the
-      midpoints of the centre box's sides, ``((w - 1) / 2, 0)``,
-      ``(w - 1, (h - 1) / 2)``, ... and the image centre
-      ``((w' - 1) / 2, (h' - 1) / 2)``, camgeo's pixel convention. The right
-      and bottom midpoints move by a pixel where the undistortion stretches
-      most: measured on a 1280 x 1024 fisheye seeing 73 degrees at its sides,
-      the focal length differs by 0.1 to 0.2 % and ``cx`` by 3.4 px. With
-      ``fx != fy`` OpenCV's vertical fit ignores the aspect it then applies:
-      the top or bottom midpoint it fits lands ``fy / fx`` times the half
-      height from the centre, not on its edge; here it lands on it. For
-      another ``new_image_size`` OpenCV scales the result by the two size
-      ratios (changing the pixel aspect if they differ); here the rule is
-      applied to the new size directly, keeping the source's pixel aspect
-      ``fy / fx``. The reference test reproduces OpenCV's numbers from this
-      description to 1e-7.
+    ``alpha`` maps the undistorted rectangles onto the new image's outermost
+    pixel centres, ``fx = (W' - 1) / width``, as OpenCV does, from the exactly
+    unprojected border pixels; ``balance`` follows OpenCV's fisheye rule in
+    camgeo's pixel convention. Where the two differ from OpenCV 5.1, and by
+    how much: docs/cameras.md, "optimal_new_camera and OpenCV".
 
     Examples
     --------

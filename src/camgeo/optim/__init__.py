@@ -78,7 +78,8 @@ def __getattr__(name: str):
         from camgeo.optim.schur import solve_schur
 
         return solve_schur
-    if name in ("SO3", "SE3"):  # deprecated names: the manifolds module warns
+    if name in ("SO3", "SE3"):
+        # deprecated names: the manifolds module (loaded above) warns and returns the new class
         from camgeo.optim import manifolds
 
         return getattr(manifolds, name)

@@ -11,8 +11,13 @@ from camgeo._validation import (
     check_finite_camera,
     check_finite_params,
     check_finite_pose,
+    check_real,
+    check_shape,
+    shape_error,
 )
 from camgeo.camera import PinholeModel
+from camgeo.imaging.sampling import check_fill
+from camgeo.observations import Observations
 from camgeo.reconstruction import bundle_adjust
 from camgeo.testing.bundle_scenes import make_bundle_scene
 from camgeo.triangulation import triangulate_points
@@ -83,3 +88,38 @@ def test_a_camera_and_its_model_name_the_parameter():
     world = np.random.default_rng(1).uniform(-1, 1, (10, 3)) + [0, 0, 5]
     with pytest.raises(ValueError, match=r"^camera\.fx must be finite; got nan$"):
         find_camera_pose(world, pixels, camera)
+
+
+def test_shape_error_is_the_one_shape_message():
+    """Issue 15, "One way to refuse a shape": every shape check reads as ``check_shape``'s."""
+    error = shape_error("pixels", "(N, 2)", np.zeros((100, 3)))
+    assert isinstance(error, ValueError)
+    assert str(error) == "pixels must have shape (N, 2); got (100, 3)"
+    with pytest.raises(ValueError) as raised:
+        check_shape("pixels", (100, 3), "(N, 2)")
+    assert str(raised.value) == str(error)
+    assert str(shape_error("mask", "(4,)", (3,))) == "mask must have shape (4,); got (3,)"
+    assert (
+        str(shape_error("d", "(..., D)", "a scalar")) == "d must have shape (..., D); got a scalar"
+    )
+    hinted = shape_error("fixed", "(3,)", np.zeros((2, 2)), " (use shape (n, 1))")
+    assert str(hinted) == "fixed must have shape (3,); got (2, 2) (use shape (n, 1))"
+
+
+def test_a_hand_written_shape_check_names_argument_expected_and_got():
+    with pytest.raises(ValueError, match=r"^pixels must have shape \(M, 2\); got \(2, 3\)$"):
+        Observations([0, 1], [0, 0], np.zeros((2, 3)))
+
+
+def test_check_real_refuses_what_is_not_a_finite_real():
+    assert check_real("x", 2) == 2.0 and isinstance(check_real("x", np.float32(0.5)), float)
+    with pytest.raises(TypeError, match=r"^x must be a real number; got bool$"):
+        check_real("x", True)
+    with pytest.raises(TypeError, match=r"^x must be a real number; got str$"):
+        check_real("x", "1")
+    with pytest.raises(ValueError, match=r"^x must be finite; got nan$"):
+        check_real("x", float("nan"))
+    # imaging's checks go through it, with their own argument names
+    assert check_fill(0) == 0.0
+    with pytest.raises(ValueError, match=r"^fill must be finite; got inf$"):
+        check_fill(np.inf)

@@ -34,7 +34,9 @@ __all__ = [
     "as_float_arrays",
     "as_float_array",
     "check_shape",
+    "shape_error",
     "check_same_size",
+    "check_real",
     "check_positive",
     "check_open_interval",
     "check_at_least",
@@ -65,6 +67,19 @@ def shape_text(shape) -> str:
     return "(" + ", ".join(str(int(n)) for n in shape) + ("," if len(shape) == 1 else "") + ")"
 
 
+def shape_error(name: str, expected: str, got: Any, hint: str = "") -> ValueError:
+    """The error for an argument of the wrong shape, to raise: the module's one format.
+
+    ``shape_error("pixels", "(N, 2)", array)`` reads ``pixels must have shape
+    (N, 2); got (100, 3)``. ``expected`` is the shape as the docstring writes
+    it, with any condition after it (``"(P, 3) with P=5"``); ``got`` is the
+    array, its shape, or a phrase (``"a scalar"``); ``hint`` follows the shape.
+    """
+    if not isinstance(got, str):
+        got = shape_text(tuple(getattr(got, "shape", got)))
+    return ValueError(f"{name} must have shape {expected}; got {got}{hint}")
+
+
 def check_shape(name: str, shape: tuple[int, ...], spec: str) -> dict[str, int]:
     """Check ``shape`` against ``spec`` such as ``"(..., N, 3)"``; return the named sizes.
 
@@ -86,7 +101,7 @@ def check_shape(name: str, shape: tuple[int, ...], spec: str) -> dict[str, int]:
             else:
                 named[token] = size
     if not ok:
-        raise ValueError(f"{name} must have shape {spec}; got {shape_text(shape)}")
+        raise shape_error(name, spec, shape)
     for token, size in named.items():
         if size < 1:
             raise ValueError(f"{name} must have {token} >= 1; got {token}=0")
@@ -263,7 +278,8 @@ def as_float_array(name: str, value: Any, spec: str | None = None, *, check_fini
     return xp, array
 
 
-def _scalar(name: str, value: Any) -> float:
+def check_real(name: str, value: Any) -> float:
+    """``value`` as a float, refusing non-real types (bools included) and NaN or infinities."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number; got {type(value).__name__}")
     value = float(value)
@@ -274,7 +290,7 @@ def _scalar(name: str, value: Any) -> float:
 
 def check_positive(name: str, value: Any) -> float:
     """``value`` as a float, refusing anything that is not > 0."""
-    value = _scalar(name, value)
+    value = check_real(name, value)
     if value <= 0:
         raise ValueError(f"{name} must be > 0; got {value:g}")
     return value
@@ -282,7 +298,7 @@ def check_positive(name: str, value: Any) -> float:
 
 def check_open_interval(name: str, value: Any, low: float, high: float) -> float:
     """``value`` as a float, refusing anything outside ``(low, high)``."""
-    value = _scalar(name, value)
+    value = check_real(name, value)
     if not low < value < high:
         raise ValueError(f"{name} must be in ({low:g}, {high:g}); got {value:g}")
     return value
@@ -290,7 +306,7 @@ def check_open_interval(name: str, value: Any, low: float, high: float) -> float
 
 def check_at_least(name: str, value: Any, low: float) -> float:
     """``value`` as a float, refusing anything below ``low``."""
-    value = _scalar(name, value)
+    value = check_real(name, value)
     if value < low:
         raise ValueError(f"{name} must be >= {low:g}; got {value:g}")
     return value

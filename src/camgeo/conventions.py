@@ -52,7 +52,7 @@ import array_api_compat
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_choice, check_positive
+from camgeo._validation import as_float_arrays, check_choice, check_positive, shape_error
 from camgeo.lie.se3 import Pose
 from camgeo.lie.so3 import rotation_matrix_tolerance
 
@@ -589,8 +589,7 @@ def _check_faces(faces, num_vertices: int):
         )
     shape = tuple(faces.shape)
     if len(shape) != 2 or shape[1] != 3:
-        text = "(" + ", ".join(str(n) for n in shape) + ("," if len(shape) == 1 else "") + ")"
-        raise ValueError(f"faces must have shape (F, 3); got {text}")
+        raise shape_error("faces", "(F, 3)", shape)
     if shape[0] > 0:
         low, high = int(faces.min()), int(faces.max())
         if low < 0 or high >= num_vertices:

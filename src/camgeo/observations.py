@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import check_same_size, shape_text
+from camgeo._validation import check_same_size, shape_error
 
 __all__ = ["Observations", "check_observation_counts"]
 
@@ -30,7 +30,7 @@ def _to_numpy(name: str, value: Any, kind: str, spec: str) -> np.ndarray:
     try:
         return _backend.to_numpy(value)
     except ValueError:  # a ragged nested sequence
-        raise ValueError(f"{name} must have shape {spec}; got a ragged sequence") from None
+        raise shape_error(name, spec, "a ragged sequence") from None
 
 
 def _as_index_array(name: str, value: Any) -> np.ndarray:
@@ -41,7 +41,7 @@ def _as_index_array(name: str, value: Any) -> np.ndarray:
     """
     array = _to_numpy(name, value, "an integer array", "(M,)")
     if array.ndim != 1:
-        raise ValueError(f"{name} must have shape (M,); got {shape_text(array.shape)}")
+        raise shape_error(name, "(M,)", array)
     empty_real = array.size == 0 and array.dtype.kind in "iuf"
     if array.dtype.kind not in "iu" and not empty_real:
         raise TypeError(f"{name} must be an integer array; got dtype {array.dtype}")
@@ -63,7 +63,7 @@ def _as_pixels(name: str, value: Any) -> np.ndarray:
     if array.shape == (0,):
         array = array.reshape(0, 2)
     if array.ndim != 2 or array.shape[1] != 2:
-        raise ValueError(f"{name} must have shape (M, 2); got {shape_text(array.shape)}")
+        raise shape_error(name, "(M, 2)", array)
     bad = int(np.count_nonzero(~np.isfinite(array)))
     if bad:
         raise ValueError(f"{name} must be finite; got {bad} NaN or infinite values")
@@ -517,7 +517,7 @@ class Observations:
         selection = _backend.to_numpy(mask_or_indices)
         if selection.dtype == bool:
             if selection.ndim != 1:
-                raise ValueError(f"{name} must have shape (M,); got {shape_text(selection.shape)}")
+                raise shape_error(name, "(M,)", selection)
             check_same_size({"observations": {"M": len(self)}, name: {"M": selection.shape[0]}})
             rows = np.flatnonzero(selection)
         else:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo._validation import check_choice
+from camgeo._validation import check_choice, shape_error
 from camgeo.calibration.targets import CharucoBoard, Chessboard
 
 __all__ = ["ImageDetection", "Detections", "detect_corners", "DETECTORS"]
@@ -205,9 +205,7 @@ def _gray(name: str, image: np.ndarray) -> np.ndarray:
     import cv2
 
     if image.ndim == 3 and image.shape[2] not in (1, 3, 4):
-        raise ValueError(
-            f"{name} must have shape (H, W) or (H, W, C) with C in 1, 3, 4; got {image.shape}"
-        )
+        raise shape_error(name, "(H, W) or (H, W, C) with C in 1, 3, 4", image)
     if image.dtype == np.uint8:
         gray = image
     elif image.dtype == np.uint16:

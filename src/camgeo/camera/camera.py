@@ -45,6 +45,7 @@ from camgeo._validation import (
     check_finite_camera,
     check_finite_params,
     check_positive,
+    shape_error,
 )
 from camgeo.camera.model import CameraModel
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
@@ -1032,7 +1033,7 @@ def _opencv_vector(name: str, value: Any, size: int | None = None) -> np.ndarray
         return np.zeros(0)
     _, (array,), _ = as_float_arrays({name: (value, None)}, xp=_backend.numpy_xp)
     if array.ndim > 2 or (array.ndim == 2 and 1 not in array.shape):
-        raise ValueError(f"{name} must have shape (N,), (1, N) or (N, 1); got {tuple(array.shape)}")
+        raise shape_error(name, "(N,), (1, N) or (N, 1)", array)
     array = array.reshape(-1)
     if size is not None and array.size != size:
         raise ValueError(f"{name} must have {size} values; got {array.size}")
@@ -1093,9 +1094,7 @@ def _build_model(cls, fx, fy, cx, cy, distortion, skew) -> CameraModel:
     values = dict(zip(specs, values, strict=True))
     coefficients = values.pop("distortion")
     if coefficients.ndim == 0:
-        raise ValueError(
-            f"distortion must have shape (..., D) with D = {_listed(counts)}; got a scalar"
-        )
+        raise shape_error("distortion", f"(..., D) with D = {_listed(counts)}", "a scalar")
     count = coefficients.shape[-1]
     if count not in counts:
         expected = _listed(counts)

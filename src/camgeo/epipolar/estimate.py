@@ -19,7 +19,13 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, as_rng, check_open_interval, check_positive
+from camgeo._validation import (
+    as_float_arrays,
+    as_rng,
+    check_open_interval,
+    check_positive,
+    shape_error,
+)
 from camgeo.epipolar import _model_selection as selection
 from camgeo.epipolar.decompose import (
     CAM2_FROM_CAM1,
@@ -956,7 +962,7 @@ def recover_relative_pose(
     if inlier_mask is not None:
         mask = np.asarray(inlier_mask, dtype=bool)
         if mask.shape != (len(p1),):
-            raise ValueError(f"inlier_mask must have shape ({len(p1)},); got {mask.shape}")
+            raise shape_error("inlier_mask", f"({len(p1)},)", mask)
         use &= mask
     idx = np.flatnonzero(use)
     n = len(p1)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_choice, shape_text
+from camgeo._validation import as_float_arrays, check_choice, shape_error, shape_text
 
 __all__ = ["photometric_loss", "ssim"]
 
@@ -22,15 +22,13 @@ def _channels_first(xp, image, name):
     """(xp-array (..., C, H, W), is_numpy_gray) of an image of either layout."""
     if _backend.is_torch(image):
         if image.ndim < 3:
-            raise ValueError(
-                f"{name} must have shape (..., C, H, W); got {shape_text(image.shape)}"
-            )
+            raise shape_error(name, "(..., C, H, W)", image)
         return image
     if image.ndim == 2:
         return image[None]
     if image.ndim == 3:
         return xp.moveaxis(image, -1, 0)
-    raise ValueError(f"{name} must have shape (H, W) or (H, W, C); got {shape_text(image.shape)}")
+    raise shape_error(name, "(H, W) or (H, W, C)", image)
 
 
 def _box_mean(xp, image, radius: int):
@@ -186,9 +184,8 @@ def photometric_loss(
     else:
         mask = _backend.convert(valid, xp, xp.bool, getattr(loss, "device", None))
         if tuple(mask.shape[-2:]) != tuple(loss.shape[-2:]):
-            raise ValueError(
-                f"valid must have shape (..., H, W) = (..., {loss.shape[-2]}, {loss.shape[-1]}); "
-                f"got {shape_text(mask.shape)}"
+            raise shape_error(
+                "valid", f"(..., H, W) = (..., {loss.shape[-2]}, {loss.shape[-1]})", mask
             )
     loss, mask = xp.broadcast_arrays(loss, mask) if mask.shape != loss.shape else (loss, mask)
     masked = xp.where(mask, loss, xp.zeros_like(loss))

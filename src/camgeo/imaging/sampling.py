@@ -20,7 +20,6 @@ test_opencv_remap.py``).
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +30,9 @@ from camgeo._validation import (
     as_float_arrays,
     broadcast_batch,
     check_choice,
+    check_real,
     check_shape,
+    shape_error,
     shape_text,
 )
 
@@ -116,9 +117,7 @@ def check_image(image, name: str = "image"):
         xp = _backend.namespace(image)
         shape = tuple(image.shape)
         if len(shape) < 3:
-            raise ValueError(
-                f"{name} must have shape (..., C, H, W) for a torch tensor; got {shape_text(shape)}"
-            )
+            raise shape_error(name, "(..., C, H, W) for a torch tensor", shape)
         check_shape(name, shape, "(..., C, H, W)")
         if any(n == 0 for n in shape):
             raise ValueError(f"{name} must not be empty; got shape {shape_text(shape)}")
@@ -131,10 +130,7 @@ def check_image(image, name: str = "image"):
                 raise TypeError(f"{name} must be a real-valued array; got {error}") from None
         shape = image.shape
         if image.ndim not in (2, 3):
-            raise ValueError(
-                f"{name} must have shape (H, W) or (H, W, C) for a NumPy array; "
-                f"got {shape_text(shape)}"
-            )
+            raise shape_error(name, "(H, W) or (H, W, C) for a NumPy array", shape)
         if any(n == 0 for n in shape):
             raise ValueError(f"{name} must not be empty; got shape {shape_text(shape)}")
     dtype = image.dtype
@@ -176,12 +172,7 @@ def check_pixels(pixels, xp, *, device=None, check_finite: bool = True, name: st
 
 def check_fill(fill) -> float:
     """``fill`` as a finite float (a real scalar)."""
-    if isinstance(fill, bool) or not isinstance(fill, numbers.Real):
-        raise TypeError(f"fill must be a real number; got {type(fill).__name__}")
-    value = float(fill)
-    if not math.isfinite(value):
-        raise ValueError(f"fill must be finite; got {value}")
-    return value
+    return check_real("fill", fill)
 
 
 def check_output_dtype(output_dtype) -> str | None:
@@ -730,10 +721,11 @@ def sample_image(
     if layout.is_torch:
         k = len(layout.batch)
         if len(sample_shape) < k:
-            raise ValueError(
-                f"pixels must have shape (..., 2) with the image's {k} batch axes first "
-                f"(image batch shape {shape_text(layout.batch)}); "
-                f"got {shape_text(tuple(pixels.shape))}"
+            raise shape_error(
+                "pixels",
+                f"(..., 2) with the image's {k} batch axes first "
+                f"(image batch shape {shape_text(layout.batch)})",
+                pixels,
             )
         batch = broadcast_batch({"image": layout.batch, "pixels": sample_shape[:k]})
         sample_shape = sample_shape[k:]

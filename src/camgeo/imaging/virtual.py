@@ -30,12 +30,12 @@ exactly the map as its image (:func:`top_down_camera`).
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from camgeo import _backend
+from camgeo._validation import check_real
 from camgeo.camera.camera import Camera
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie.se3 import Pose
@@ -67,23 +67,16 @@ class GroundPlaneMap(NamedTuple):
     in_front: np.ndarray
 
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a real number; got {type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite; got {value}")
-    return value
-
-
 def _check_map(pixels_per_meter: Any, extent: Any):
     """(ppm, (x_min, x_max, y_min, y_max), (width, height), map_from_plane)."""
-    ppm = _number("pixels_per_meter", pixels_per_meter)
+    ppm = check_real("pixels_per_meter", pixels_per_meter)
     if ppm <= 0:
         raise ValueError(f"pixels_per_meter must be > 0; got {ppm:g}")
     if isinstance(extent, str | bytes) or not hasattr(extent, "__len__") or len(extent) != 4:
         raise TypeError(f"extent must be (x_min, x_max, y_min, y_max); got {extent!r}")
-    x_min, x_max, y_min, y_max = (_number(f"extent[{i}]", value) for i, value in enumerate(extent))
+    x_min, x_max, y_min, y_max = (
+        check_real(f"extent[{i}]", value) for i, value in enumerate(extent)
+    )
     if not (x_max > x_min and y_max > y_min):
         raise ValueError(
             f"extent must have x_max > x_min and y_max > y_min; got {(x_min, x_max, y_min, y_max)}"

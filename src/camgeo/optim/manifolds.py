@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from camgeo._backend import numpy_xp
-from camgeo._validation import as_float_arrays, check_choice, shape_text
+from camgeo._validation import as_float_arrays, check_choice, shape_error, shape_text
 from camgeo.lie import Pose, so3
 
 __all__ = ["Manifold", "Euclidean", "SO3", "SE3"]
@@ -98,9 +98,7 @@ class Euclidean(Manifold):
         _, (array,), _ = as_float_arrays({name: (value, None)}, xp=numpy_xp)
         array = np.array(array, dtype=np.float64)  # a private copy: users cannot alter it
         if array.ndim not in (1, 2) or array.shape[-1] == 0 or array.shape[0] == 0:
-            raise ValueError(
-                f"{name} must have shape (d,) or (n, d); got {shape_text(array.shape)}"
-            )
+            raise shape_error(name, "(d,) or (n, d)", array)
         array.flags.writeable = False
         if array.ndim == 1:
             return array, 1, True
@@ -149,9 +147,7 @@ class SO3(Manifold):
     def prepare(self, name: str, value: Any):
         _, (array,), _ = as_float_arrays({name: (value, "(..., 3, 3)")}, xp=numpy_xp)
         if array.ndim not in (2, 3) or array.shape[0] == 0:
-            raise ValueError(
-                f"{name} must have shape (3, 3) or (n, 3, 3); got {shape_text(array.shape)}"
-            )
+            raise shape_error(name, "(3, 3) or (n, 3, 3)", array)
         so3.check_rotation_matrix(name, array)
         array = np.array(array, dtype=np.float64)
         array.flags.writeable = False

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo._validation import shape_text
+from camgeo._validation import shape_error, shape_text
 from camgeo.optim.losses import Loss, make_loss
 from camgeo.optim.manifolds import Manifold, default_manifold
 
@@ -128,14 +128,12 @@ def _fixed_mask(name: str, fixed: Any, num_blocks: int, dim: int, single: bool) 
             f"({dim},)" if single else f"({dim},), ({num_blocks}, 1) or ({num_blocks}, {dim})"
         )
         if array.ndim > 2 or (single and array.ndim > 1):
-            raise ValueError(f"fixed must have shape {expected}; got {shape_text(array.shape)}")
+            raise shape_error("fixed", expected, array)
         try:
             mask = np.broadcast_to(array, (num_blocks, dim))
         except ValueError:
             hint = " (use shape (n, 1) to fix whole blocks)" if array.ndim == 1 else ""
-            raise ValueError(
-                f"fixed must have shape {expected}; got {shape_text(array.shape)}{hint}"
-            ) from None
+            raise shape_error("fixed", expected, array, hint) from None
     mask = np.array(mask, dtype=bool)
     mask.flags.writeable = False
     return mask
@@ -221,10 +219,7 @@ class ResidualGroup:
         else:
             array = np.array(weights, dtype=np.float64)
             if array.ndim not in (1, 2) or array.shape[0] == 0:
-                raise ValueError(
-                    f"weights of residual group {name!r} must have shape (M,) or (M, r); "
-                    f"got {shape_text(array.shape)}"
-                )
+                raise shape_error(f"weights of residual group {name!r}", "(M,) or (M, r)", array)
             if not np.all(np.isfinite(array)) or np.any(array < 0):
                 raise ValueError(f"weights of residual group {name!r} must be finite and >= 0")
             array.flags.writeable = False
@@ -279,9 +274,8 @@ def _group_indices(name: str, blocks: tuple[str, ...], indices: Any) -> tuple[An
             result.append(int(array))
             continue
         if array.ndim != 1 or len(array) == 0:
-            raise ValueError(
-                f"indices of residual group {name!r} for block {block!r} must have shape (M,); "
-                f"got {shape_text(array.shape)}"
+            raise shape_error(
+                f"indices of residual group {name!r} for block {block!r}", "(M,)", array
             )
         array = np.array(array, dtype=np.int64)
         array.flags.writeable = False
@@ -483,9 +477,10 @@ def call_group(
         w = group.weights
         if w.shape[0] != m or (w.ndim == 2 and w.shape[1] != r):
             expected = f"({m},)" if w.ndim == 1 else f"({m}, {r})"
-            raise ValueError(
-                f"weights of residual group {group.name!r} must have shape {expected} to match "
-                f"its residuals {shape_text((m, r))}; got {shape_text(w.shape)}"
+            raise shape_error(
+                f"weights of residual group {group.name!r}",
+                f"{expected} to match its residuals {shape_text((m, r))}",
+                w,
             )
     result = GroupOutput(residuals, [])
     if not _all_finite(residuals):

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays
+from camgeo._validation import as_float_arrays, shape_error
 from camgeo.lie.se3 import Pose
 from camgeo.pose.solvers._common import (
     CAM_FROM_WORLD,
@@ -124,7 +124,7 @@ class AbsolutePoseEstimator:
         if usable is not None:
             usable = np.asarray(usable, dtype=bool)
             if usable.shape != (n,):
-                raise ValueError(f"usable must have shape ({n},); got {usable.shape}")
+                raise shape_error("usable", f"({n},)", usable)
             rows = np.where(usable[:, None, None], rows, 0.0)
         self.num_data = n
         self.rays = rays

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_positive
+from camgeo._validation import as_float_arrays, check_positive, shape_error
 from camgeo.lie.se3 import Pose
 
 __all__ = ["PoseRefinement", "refine_camera_pose"]
@@ -165,7 +165,7 @@ def refine_camera_pose(
     n = sizes["N"]
     used = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).copy()
     if used.shape != (n,):
-        raise ValueError(f"mask must have shape ({n},); got {used.shape}")
+        raise shape_error("mask", f"({n},)", used)
     # A Pose is a rotation by construction (checked there unless the caller vouched for it).
     start = Pose._trusted(
         _backend.to_numpy(cam_from_world.rotation).astype(np.float64),

@@ -57,7 +57,7 @@ import numpy as np
 from camgeo import _compiled
 from camgeo._backend import numpy_xp
 from camgeo._blas import SingleThreadedBlas
-from camgeo._validation import as_float_arrays, check_choice, check_positive
+from camgeo._validation import as_float_arrays, check_choice, check_positive, shape_error
 from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie import so3
@@ -227,7 +227,7 @@ def _index_set(name: str, value: Any, count: int) -> np.ndarray:
     array = np.asarray(value)
     if array.dtype == bool:
         if array.shape != (count,):
-            raise ValueError(f"{name} must have shape ({count},) as a mask; got {array.shape}")
+            raise shape_error(name, f"({count},) as a mask", array)
         return array.copy()
     if array.size == 0:
         return mask

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo._validation import as_rng, check_choice, check_positive
+from camgeo._validation import as_rng, check_choice, check_positive, shape_error
 from camgeo.epipolar.estimate import find_fundamental_matrix, find_homography
 from camgeo.observations import Observations
 
@@ -76,7 +76,7 @@ def _gray(name, image):
 
     array = np.asarray(image)
     if array.ndim not in (2, 3) or (array.ndim == 3 and array.shape[2] not in (1, 3, 4)):
-        raise ValueError(f"{name} must have shape (H, W) or (H, W, C); got {array.shape}")
+        raise shape_error(name, "(H, W) or (H, W, C)", array)
     if array.dtype.kind in "ui":
         array = array.clip(0, 255).astype(np.uint8)
     elif array.dtype.kind == "f":  # floats in [0, 1]

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, shape_text
+from camgeo._validation import as_float_arrays, shape_error
 from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.observations import Observations
 
@@ -182,9 +182,7 @@ def _colors(value: Any, num_points: int) -> np.ndarray:
     if colors.dtype.kind not in "iu":
         raise TypeError(f"{name} must be an integer array (RGB in [0, 255]); got {colors.dtype}")
     if colors.shape != (num_points, 3):
-        raise ValueError(
-            f"{name} must have shape (P, 3) with P={num_points}; got {shape_text(colors.shape)}"
-        )
+        raise shape_error(name, f"(P, 3) with P={num_points}", colors)
     if colors.size and (colors.min() < 0 or colors.max() > 255):
         raise ValueError(
             f"{name} must lie in [0, 255]; got values in [{colors.min()}, {colors.max()}]"

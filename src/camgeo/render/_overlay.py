@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._validation import shape_error
 from camgeo.render.raster import Rendering
 
 __all__ = ["overlay"]
@@ -76,10 +77,7 @@ def overlay(image: Any, rendering: Rendering, *, alpha: Any = 1.0, mask: Any = N
         (flat and channels == 1) or (picture.ndim == 3 and picture.shape[2] == channels)
     ):
         expected = f"({height}, {width})" if channels == 1 else f"({height}, {width}, {channels})"
-        raise ValueError(
-            f"image must have shape {expected} (the rendering's size and channels); "
-            f"got {tuple(picture.shape)}"
-        )
+        raise shape_error("image", f"{expected} (the rendering's size and channels)", picture)
     weight = np.asarray(alpha, dtype=np.float64)
     if weight.ndim not in (0, 2) or (weight.ndim == 2 and weight.shape != (height, width)):
         raise ValueError(f"alpha must be a number or shape ({height}, {width}); got {weight.shape}")

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_finite_pose, check_positive, shape_text
+from camgeo._validation import as_float_arrays, check_finite_pose, check_positive, shape_error
 from camgeo.lie.se3 import Pose
 from camgeo.render.textures import random_texture
 
@@ -89,7 +89,7 @@ def _check_faces(faces: Any, num_vertices: int) -> np.ndarray:
             f"faces must be an integer array of vertex indices; got dtype {array.dtype}"
         )
     if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"faces must have shape (F, 3); got {shape_text(array.shape)}")
+        raise shape_error("faces", "(F, 3)", array)
     if array.shape[0] == 0:
         raise ValueError("faces must have F >= 1 (the mesh is empty); got F=0")
     low, high = int(array.min()), int(array.max())
@@ -109,9 +109,8 @@ def _check_texture(texture: Any) -> np.ndarray:
     if array.ndim == 2:
         array = array[..., None]
     if array.ndim != 3 or not 1 <= array.shape[2] <= 4 or 0 in array.shape:
-        raise ValueError(
-            f"texture must have shape (H, W) or (H, W, C) with C in 1..4 and H, W >= 1; "
-            f"got {shape_text(np.asarray(texture).shape)}"
+        raise shape_error(
+            "texture", "(H, W) or (H, W, C) with C in 1..4 and H, W >= 1", np.asarray(texture)
         )
     if array.dtype.kind == "f" and not np.isfinite(array).all():
         count = int((~np.isfinite(array)).sum())
@@ -543,7 +542,7 @@ def box(
         return Mesh(vertices, faces, uv=uv, texture=texture)
     colors = np.asarray(BOX_COLORS if face_colors is None else face_colors)
     if colors.ndim != 2 or colors.shape[0] != 6:
-        raise ValueError(f"face_colors must have shape (6, C); got {shape_text(colors.shape)}")
+        raise shape_error("face_colors", "(6, C)", colors)
     return Mesh(vertices, faces, uv=uv, face_colors=np.repeat(colors, 2, axis=0))
 
 

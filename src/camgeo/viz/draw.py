@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_array, check_positive, shape_text
+from camgeo._validation import as_float_array, check_positive, shape_error, shape_text
 from camgeo.camera.camera import Camera
 from camgeo.camera.model import CameraModel
 from camgeo.lie.se3 import Pose
@@ -51,9 +51,7 @@ def _canvas(image: Any) -> np.ndarray:
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
     if image.ndim != 3 or image.shape[2] not in (3, 4) or min(image.shape[:2]) < 1:
-        raise ValueError(
-            f"image must have shape (H, W), (H, W, 3) or (H, W, 4); got {shape_text(image.shape)}"
-        )
+        raise shape_error("image", "(H, W), (H, W, 3) or (H, W, 4)", image)
     return np.ascontiguousarray(image).copy()
 
 

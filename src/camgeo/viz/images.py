@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from camgeo._validation import shape_error
 from camgeo.io import write_bytes_atomic
 
 __all__ = ["caption", "side_by_side", "save_image", "save_figure"]
@@ -19,7 +20,7 @@ def _as_bgr(image: np.ndarray) -> np.ndarray:
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
     if image.ndim != 3 or image.shape[2] not in (3, 4):
-        raise ValueError(f"image must have shape (H, W), (H, W, 3) or (H, W, 4); got {image.shape}")
+        raise shape_error("image", "(H, W), (H, W, 3) or (H, W, 4)", image)
     return image[:, :, :3]
 
 

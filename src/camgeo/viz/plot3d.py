@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_open_interval, check_positive
+from camgeo._validation import as_float_arrays, check_open_interval, check_positive, shape_error
 from camgeo.camera.camera import Camera, as_camera_list
 
 __all__ = ["camera_frustum", "plot_cameras", "plot_reconstruction"]
@@ -118,10 +118,7 @@ def _rgb(point_colors: Any, num_points: int) -> Any:
         return point_colors
     colors = np.asarray(_backend.to_numpy(point_colors))
     if colors.shape != (num_points, 3):
-        raise ValueError(
-            f"point_colors must have shape (P, 3) with P={num_points} or be a color name; "
-            f"got {colors.shape}"
-        )
+        raise shape_error("point_colors", f"(P, 3) with P={num_points} or be a color name", colors)
     if colors.dtype.kind in "iu":
         return colors.astype(np.float64) / 255.0
     return np.clip(colors.astype(np.float64), 0.0, 1.0)

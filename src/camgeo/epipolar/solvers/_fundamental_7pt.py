@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from camgeo._validation import shape_error
+
 __all__ = ["fundamental_7pt", "MAX_SOLUTIONS"]
 
 MAX_SOLUTIONS = 3
@@ -61,7 +63,7 @@ def fundamental_7pt(points1, points2):
         points1, points2 = points1[None], points2[None]
     for name, pts in (("points1", points1), ("points2", points2)):
         if pts.ndim != 3 or pts.shape[1:] != (7, 2):
-            raise ValueError(f"{name} must have shape (S, 7, 2) or (7, 2); got {pts.shape}")
+            raise shape_error(name, "(S, 7, 2) or (7, 2)", pts)
     if points1.shape != points2.shape:
         raise ValueError(f"points1 has S={points1.shape[0]} but points2 has S={points2.shape[0]}")
     out, counts = _solve(points1, points2)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from camgeo._validation import shape_error
 from camgeo.epipolar.solvers._fundamental_7pt import epipolar_system
 
 __all__ = ["fundamental_8pt", "hartley_normalization"]
@@ -75,7 +76,7 @@ def fundamental_8pt(points1, points2):
     points2 = np.asarray(points2, dtype=np.float64)
     for name, pts in (("points1", points1), ("points2", points2)):
         if pts.ndim < 2 or pts.shape[-1] != 2:
-            raise ValueError(f"{name} must have shape (..., N, 2); got {pts.shape}")
+            raise shape_error(name, "(..., N, 2)", pts)
     if points1.shape[-2] != points2.shape[-2]:
         raise ValueError(f"points1 has N={points1.shape[-2]} but points2 has N={points2.shape[-2]}")
     if points1.shape[-2] < 8:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from camgeo._validation import shape_error
 from camgeo.epipolar.solvers import _poly
 
 __all__ = ["relpose_5pt", "MAX_SOLUTIONS"]
@@ -85,7 +86,7 @@ def relpose_5pt(rays1, rays2):
         rays1, rays2 = rays1[None], rays2[None]
     for name, rays in (("rays1", rays1), ("rays2", rays2)):
         if rays.ndim != 3 or rays.shape[1:] != (5, 3):
-            raise ValueError(f"{name} must have shape (S, 5, 3) or (5, 3); got {rays.shape}")
+            raise shape_error(name, "(S, 5, 3) or (5, 3)", rays)
     if rays1.shape != rays2.shape:
         raise ValueError(f"rays1 has S={rays1.shape[0]} but rays2 has S={rays2.shape[0]}")
     essentials, counts = _solve(rays1, rays2)

@@ -38,7 +38,7 @@ def test_calibrate_camera_recovers_the_truth_without_noise():
     assert result.rms_px < 1e-8 and np.all(result.rms_per_view_px < 1e-8)
     assert result.param_names == ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
     assert result.initial.success and result.optimization.success
-    assert "success=True" in repr(result) and result.num_views == 8
+    assert repr(result).startswith("CalibrationResult(success") and result.num_views == 8
 
 
 def test_calibrate_camera_result_parts_agree(rng):
@@ -211,7 +211,7 @@ def test_calibrate_camera_degenerate_views_give_a_reason():
     flat = [np.asarray(model.project(centred @ r.T + [0.0, 0.0, 0.7])[0]) for r in flat_rotations]
     fronto = calibrate_camera([board] * 4, flat, (1280, 720))
     assert not fronto.success and "do not determine the parameters" in fronto.reason
-    assert not fronto.initial.success and "CalibrationResult(success=False" in repr(fronto)
+    assert not fronto.initial.success and repr(fronto).startswith("CalibrationResult(failure: ")
     assert any("the closed form failed" in w for w in fronto.warnings)
     views = _views(8, num_views=3)
     line = [views.points_target[0][:9]] + views.points_target[1:]

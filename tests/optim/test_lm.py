@@ -389,7 +389,7 @@ def test_solve_least_squares_history_and_repr():
     assert result.history[-1].cost == result.final_cost
     assert result.accepted_iterations == sum(record.accepted for record in result.history)
     text = repr(result)
-    assert "success=True" in text and "converged" in text and "x (2,)" in text
+    assert text.startswith("LeastSquaresResult(success: converged") and "x (2,)" in text
     assert result.termination.converged
 
 

@@ -85,7 +85,7 @@ def test_triangulate_points_shapes_and_batched_cameras():
     assert a.status.dtype == np.int8 and a.num_views.dtype == np.int64
     np.testing.assert_array_equal(a.points_world, b.points_world)
     text = repr(a)
-    assert text.startswith("TriangulationResult(method='linear', refined=False, valid=")
+    assert text.startswith("TriangulationResult(success, method='linear', refined=False, valid=")
 
 
 @pytest.mark.torch

@@ -57,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from camgeo._results import Result
 from camgeo._validation import check_choice
 from camgeo.calibration._views import check_image_size, check_pixels_in_image, check_views
 from camgeo.calibration.init import (
@@ -113,7 +114,7 @@ _NO_FIT_RMS_PX = 10.0
 
 
 @dataclass(frozen=True, repr=False)
-class CalibrationResult:
+class CalibrationResult(Result):
     """The outcome of :func:`calibrate_camera`.
 
     Attributes
@@ -184,16 +185,14 @@ class CalibrationResult:
     def num_iterations(self) -> int:
         return 0 if self.optimization is None else self.optimization.num_iterations
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         if self.camera is None:
-            return f"CalibrationResult(success=False, reason={self.reason!r})"
-        head = f"CalibrationResult(success={self.success}, {self.model!r}, rms {self.rms_px:.4g} px"
-        tail = f", {self.num_views} views, {self.num_iterations} iterations"
-        if not self.success:
-            tail += f", reason={self.reason!r}"
+            return ""
+        text = f"{self.model!r}, rms {self.rms_px:.4g} px"
+        text += f", {self.num_views} views, {self.num_iterations} iterations"
         if self.warnings:
-            tail += f", {len(self.warnings)} warning(s)"
-        return head + tail + ")"
+            text += f", {len(self.warnings)} warning(s)"
+        return text
 
 
 # Options -------------------------------------------------------------------------------

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._results import Result
 from camgeo._validation import as_float_arrays
 from camgeo.calibration._views import check_views
 from camgeo.calibration.calibrate import calibrate_camera
@@ -47,7 +48,7 @@ __all__ = ["StereoCalibrationResult", "StereoRectification", "calibrate_stereo",
 
 
 @dataclass(frozen=True, repr=False)
-class StereoCalibrationResult:
+class StereoCalibrationResult(Result):
     """The outcome of :func:`calibrate_stereo`.
 
     Attributes
@@ -96,11 +97,8 @@ class StereoCalibrationResult:
         """The number of views V."""
         return len(self.residuals1)
 
-    def __repr__(self) -> str:
-        return (
-            f"StereoCalibrationResult(success={self.success}, rms_px={self.rms_px:.4g}, "
-            f"views={self.num_views}" + (f", reason={self.reason!r})" if self.reason else ")")
-        )
+    def _repr_fields(self) -> str:
+        return f"rms_px={self.rms_px:.4g}, views={self.num_views}"
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from camgeo._results import Result
+
 __all__ = ["HELP", "DemoResult", "add_arguments", "run", "run_demo", "format_report"]
 
 HELP = "a short tour of what camgeo does, printed as a report"
@@ -30,9 +32,15 @@ IMAGE_SIZE = (640, 480)  # (width, height)
 FIGURE_NAME = "demo_frames.png"
 
 
-@dataclass(frozen=True)
-class DemoResult:
-    """What the demo computed (the report prints it; the tests check it)."""
+@dataclass(frozen=True, repr=False)
+class DemoResult(Result):
+    """What the demo computed (the report prints it; the tests check it).
+
+    ``success`` is always True and ``reason`` empty: a failed step raises.
+    """
+
+    success = True
+    reason = ""
 
     path: list[str]
     cam_from_tool_tip: object

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._results import Result
 from camgeo._validation import (
     as_float_arrays,
     as_rng,
@@ -88,7 +89,7 @@ def _ransac_options(threshold_px, confidence, max_iterations):
 
 
 @dataclass(frozen=True, repr=False)
-class FundamentalResult:
+class FundamentalResult(Result):
     """The fundamental matrix of two views and its inliers.
 
     Attributes
@@ -131,13 +132,12 @@ class FundamentalResult:
     def num_inliers(self) -> int:
         return int(np.count_nonzero(self.inlier_mask))
 
-    def __repr__(self) -> str:
-        head = "success" if self.success else f"failure: {self.reason}"
-        return f"FundamentalResult({head}, inliers={self.num_inliers}/{self.inlier_mask.size})"
+    def _repr_fields(self) -> str:
+        return f"inliers={self.num_inliers}/{self.inlier_mask.size}"
 
 
 @dataclass(frozen=True, repr=False)
-class HomographyResult:
+class HomographyResult(Result):
     """A homography ``img2_from_img1`` (``x2 ~ H x1``) and its inliers.
 
     Attributes
@@ -171,16 +171,15 @@ class HomographyResult:
     def num_inliers(self) -> int:
         return int(np.count_nonzero(self.inlier_mask))
 
-    def __repr__(self) -> str:
-        head = "success" if self.success else f"failure: {self.reason}"
+    def _repr_fields(self) -> str:
         return (
-            f"HomographyResult({head}, inliers={self.num_inliers}/{self.inlier_mask.size}, "
-            f"rms_error_px={self.rms_error_px:.3g})"
+            f"inliers={self.num_inliers}/{self.inlier_mask.size}, "
+            f"rms_error_px={self.rms_error_px:.3g}"
         )
 
 
 @dataclass(frozen=True, repr=False)
-class RelativePoseResult:
+class RelativePoseResult(Result):
     """The relative pose chosen among the four decompositions of ``E`` by cheirality.
 
     Attributes
@@ -208,13 +207,12 @@ class RelativePoseResult:
     def num_in_front(self) -> int:
         return int(np.count_nonzero(self.in_front))
 
-    def __repr__(self) -> str:
-        head = "success" if self.success else f"failure: {self.reason}"
-        return f"RelativePoseResult({head}, in_front={self.num_in_front}/{self.in_front.size})"
+    def _repr_fields(self) -> str:
+        return f"in_front={self.num_in_front}/{self.in_front.size}"
 
 
 @dataclass(frozen=True, repr=False)
-class EssentialResult:
+class EssentialResult(Result):
     """The essential matrix of two calibrated views, its relative pose and inliers.
 
     Attributes
@@ -268,10 +266,9 @@ class EssentialResult:
     def num_inliers(self) -> int:
         return int(np.count_nonzero(self.inlier_mask))
 
-    def __repr__(self) -> str:
-        head = "success" if self.success else f"failure: {self.reason}"
+    def _repr_fields(self) -> str:
         extra = f", degeneracy={self.degeneracy!r}" if self.degeneracy else ""
-        return f"EssentialResult({head}, inliers={self.num_inliers}/{self.inlier_mask.size}{extra})"
+        return f"inliers={self.num_inliers}/{self.inlier_mask.size}{extra}"
 
 
 # Fundamental ---------------------------------------------------------------------------------

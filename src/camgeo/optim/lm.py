@@ -36,6 +36,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from camgeo._blas import with_one_blas_thread
+from camgeo._results import Result
 from camgeo._validation import check_positive, shape_text
 from camgeo.optim.assembly import Assembly
 from camgeo.optim.linear import NormalEquations, linear_solver_for
@@ -100,7 +101,7 @@ class IterationRecord:
 
 
 @dataclass(frozen=True, repr=False)
-class LeastSquaresResult:
+class LeastSquaresResult(Result):
     """The outcome of :func:`solve_least_squares`.
 
     Attributes
@@ -143,14 +144,13 @@ class LeastSquaresResult:
     seconds: float
     _final: Any = field(default=None, compare=False)
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         blocks = ", ".join(
             f"{name} {shape_text(_shape_of(value))}" for name, value in self.values.items()
         )
         return (
-            f"LeastSquaresResult(success={self.success}, reason={self.reason!r}, "
             f"cost {self.initial_cost:.6g} -> {self.final_cost:.6g} in "
-            f"{self.num_iterations} iterations, blocks: {blocks})"
+            f"{self.num_iterations} iterations, blocks: {blocks}"
         )
 
     @property

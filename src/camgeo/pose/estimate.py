@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._results import Result
 from camgeo._validation import (
     as_float_arrays,
     check_choice,
@@ -47,7 +48,7 @@ METHODS = {"auto": 4, "p3p_ransac": 4, "epnp": 4, "ippe": 4, "ippe_square": 4, "
 
 
 @dataclass(frozen=True, repr=False)
-class CameraPoseResult:
+class CameraPoseResult(Result):
     """The pose of a camera, how well it fits and how sure it is.
 
     Attributes
@@ -111,9 +112,9 @@ class CameraPoseResult:
     def num_inliers(self) -> int:
         return int(np.count_nonzero(self.inlier_mask))
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         if not self.success:
-            return f"CameraPoseResult(failure: {self.reason}, method={self.method!r})"
+            return f"method={self.method!r}"
         extra = ""
         if self.candidates:
             extra = (
@@ -122,10 +123,10 @@ class CameraPoseResult:
                 + "]"
             )
         return (
-            f"CameraPoseResult(cam_from_world={self.cam_from_world!r}, method={self.method!r}, "
+            f"cam_from_world={self.cam_from_world!r}, method={self.method!r}, "
             f"inliers={self.num_inliers}/{self.inlier_mask.size}, "
             f"rms_error_px={self.rms_error_px:.4g}{extra}, log10_nfa={self.log10_nfa:.3g}, "
-            f"confidence={self.confidence:.3g})"
+            f"confidence={self.confidence:.3g}"
         )
 
 

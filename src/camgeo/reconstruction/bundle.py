@@ -57,6 +57,7 @@ import numpy as np
 from camgeo import _compiled
 from camgeo._backend import numpy_xp
 from camgeo._blas import SingleThreadedBlas
+from camgeo._results import Result
 from camgeo._validation import as_float_arrays, check_choice, check_positive, shape_error
 from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.camera.models.pinhole import PinholeModel
@@ -126,7 +127,7 @@ class BundleCovariance:
 
 
 @dataclass(frozen=True, repr=False)
-class BundleAdjustmentResult:
+class BundleAdjustmentResult(Result):
     """The outcome of :func:`bundle_adjust`.
 
     Attributes
@@ -193,14 +194,13 @@ class BundleAdjustmentResult:
     history: tuple = field(default=(), compare=False)
     solver_result: Any = field(default=None, compare=False)
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         return (
-            f"BundleAdjustmentResult(success={self.success}, reason={self.reason!r}, "
             f"cost {self.initial_cost:.6g} -> {self.final_cost:.6g}, "
             f"rms {self.initial_rms_px:.4g} -> {self.final_rms_px:.4g} px, "
             f"{self.num_iterations} iterations, {len(self.cameras)} cameras, "
             f"{len(self.points_world)} points, {int(self.used.sum())} of {len(self.used)} "
-            "observations used)"
+            "observations used"
         )
 
 

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from camgeo._results import Result
 from camgeo._validation import as_rng, check_choice, check_positive, shape_error
 from camgeo.epipolar.estimate import find_fundamental_matrix, find_homography
 from camgeo.observations import Observations
@@ -27,7 +28,7 @@ __all__ = ["CorrespondenceResult", "find_image_correspondences"]
 
 
 @dataclass(frozen=True, repr=False)
-class CorrespondenceResult:
+class CorrespondenceResult(Result):
     """Tracks across images and the pairwise matches they come from.
 
     Attributes
@@ -45,6 +46,10 @@ class CorrespondenceResult:
     num_conflicts : int
         Matches left out of the tracks because they would have joined two
         keypoints of one image.
+    success : bool
+        At least one track was found.
+    reason : str
+        Why there is no track ("" when there is one).
     """
 
     observations: Observations
@@ -57,16 +62,26 @@ class CorrespondenceResult:
     def num_tracks(self) -> int:
         return int(self.observations.num_points)
 
+    @property
+    def success(self) -> bool:
+        return self.num_tracks > 0
+
+    @property
+    def reason(self) -> str:
+        if self.success:
+            return ""
+        return "no tracks: every match conflicts" if self.matches else "no pair of images matches"
+
     def track_lengths(self) -> np.ndarray:
         """Images per track, shape (num_tracks,)."""
         return np.bincount(self.observations.point_idx, minlength=self.num_tracks)
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         lengths = self.track_lengths()
         return (
-            f"CorrespondenceResult(images={len(self.keypoints)}, tracks={self.num_tracks}, "
+            f"images={len(self.keypoints)}, tracks={self.num_tracks}, "
             f"of 3+ views={int(np.count_nonzero(lengths >= 3))}, pairs={len(self.matches)}, "
-            f"conflicts={self.num_conflicts})"
+            f"conflicts={self.num_conflicts}"
         )
 
 

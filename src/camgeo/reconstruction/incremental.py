@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse
 
+from camgeo._results import Result
 from camgeo._validation import as_rng, check_at_least, check_count, check_positive
 from camgeo.camera import Camera, as_camera_list
 from camgeo.epipolar.estimate import find_essential_matrix
@@ -46,7 +47,7 @@ __all__ = ["ReconstructionResult", "reconstruct"]
 
 
 @dataclass(frozen=True, repr=False)
-class ReconstructionResult:
+class ReconstructionResult(Result):
     """What :func:`reconstruct` built, in the indexing of its input.
 
     Attributes
@@ -127,12 +128,11 @@ class ReconstructionResult:
             point_ids,
         )
 
-    def __repr__(self) -> str:
-        head = "success" if self.success else f"failure: {self.reason}"
+    def _repr_fields(self) -> str:
         return (
-            f"ReconstructionResult({head}, registered={self.num_registered}/"
+            f"registered={self.num_registered}/"
             f"{len(self.registered)}, points={self.num_points}/{len(self.point_valid)}, "
-            f"observations={len(self.observations)}, rms_px={self.final_rms_px:.4g})"
+            f"observations={len(self.observations)}, rms_px={self.final_rms_px:.4g}"
         )
 
 

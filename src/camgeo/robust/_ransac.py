@@ -177,6 +177,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from camgeo._results import Result
 from camgeo._validation import as_rng, check_open_interval, check_positive
 from camgeo.robust.sampling import draw_samples
 
@@ -226,7 +227,7 @@ class Estimator(Protocol):
 
 
 @dataclass(frozen=True, repr=False)
-class RansacResult:
+class RansacResult(Result):
     """What a RANSAC run found and why it stopped.
 
     Attributes
@@ -300,15 +301,14 @@ class RansacResult:
     log10_nfa: float = math.nan
     confidence: float = 0.0
 
-    def __repr__(self) -> str:
-        head = "success" if self.success else f"failure: {self.reason}"
+    def _repr_fields(self) -> str:
         return (
-            f"RansacResult({head}, inliers={self.num_inliers}/{self.inlier_mask.size}, "
+            f"inliers={self.num_inliers}/{self.inlier_mask.size}, "
             f"score={self.score:.6g}, iterations={self.num_iterations}, "
             f"models={self.num_models}, degenerate={self.num_degenerate}, "
             f"rejected_early={self.num_rejected}, lo={self.num_local_optimizations}, "
             f"stop_reason={self.stop_reason!r}, log10_nfa={self.log10_nfa:.3g}, "
-            f"confidence={self.confidence:.3g})"
+            f"confidence={self.confidence:.3g}"
         )
 
 

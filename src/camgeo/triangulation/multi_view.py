@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend, _compiled
+from camgeo._results import Result
 from camgeo._validation import check_choice, check_open_interval, check_positive
 from camgeo.camera.camera import as_camera_list
 from camgeo.observations import Observations
@@ -45,7 +46,7 @@ _METHODS = ("linear", "midpoint", "optimal")
 
 
 @dataclass(frozen=True, repr=False)
-class TriangulationResult:
+class TriangulationResult(Result):
     """Triangulated points and, per point, how well they are determined.
 
     Attributes
@@ -83,6 +84,10 @@ class TriangulationResult:
         Whether the points were refined by Levenberg-Marquardt.
     num_iterations : int
         Refinement iterations run (the most of any point; 0 without refinement).
+    success : bool
+        At least one point is ``valid``.
+    reason : str
+        Why no point is ("" when one is); ``reasons`` gives each point's.
     """
 
     points_world: np.ndarray
@@ -103,6 +108,16 @@ class TriangulationResult:
         return int(np.count_nonzero(self.valid))
 
     @property
+    def success(self) -> bool:
+        return self.num_valid > 0
+
+    @property
+    def reason(self) -> str:
+        if self.success:
+            return ""
+        return "no point passed the checks" if self.valid.size else "no points"
+
+    @property
     def reasons(self) -> np.ndarray:
         """The reason of each point as text, shape (P,)."""
         return np.asarray(REASONS, dtype=object)[self.status]
@@ -113,15 +128,14 @@ class TriangulationResult:
         counts = np.bincount(self.status, minlength=len(REASONS))
         return {REASONS[code]: int(n) for code, n in enumerate(counts) if n}
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         errors = self.reprojection_error_px[self.valid]
         median = f"{np.median(errors):.3g} px" if errors.size else "-"
         bad = ", ".join(f"{k}={v}" for k, v in self.reason_counts.items() if k != "ok")
         return (
-            f"TriangulationResult(method={self.method!r}, refined={self.refined}, "
+            f"method={self.method!r}, refined={self.refined}, "
             f"valid={self.num_valid}/{self.valid.size}, median error={median}"
             + (f", invalid: {bad}" if bad else "")
-            + ")"
         )
 
 
@@ -214,7 +228,7 @@ def triangulate_points(
     >>> np.round(result.points_world, 9) + 0.0, result.valid
     (array([[0.5, 0.2, 4. ]]), array([ True]))
     >>> result
-    TriangulationResult(method='linear', refined=False, valid=1/1, median error=... px)
+    TriangulationResult(success, method='linear', refined=False, valid=1/1, median error=... px)
     """
     if not isinstance(observations, Observations):
         raise TypeError(f"observations must be an Observations; got {type(observations).__name__}")

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._results import Result
 from camgeo._validation import as_float_arrays
 from camgeo.lie.se3 import Pose
 
@@ -24,7 +25,7 @@ CAM_FROM_WORLD = ("cam", "world")
 
 
 @dataclass(frozen=True, repr=False)
-class PnPResult:
+class PnPResult(Result):
     """The pose a non-minimal solver found, or why it found none.
 
     Attributes
@@ -56,16 +57,15 @@ class PnPResult:
     candidates: tuple[Pose, ...] = field(default=())
     candidate_errors_rad: tuple[float, ...] = field(default=())
 
-    def __repr__(self) -> str:
+    def _repr_fields(self) -> str:
         if not self.success:
-            return f"PnPResult(failure: {self.reason})"
+            return ""
         extra = ""
         if self.candidates:
             errors = ", ".join(f"{e:.3g}" for e in self.candidate_errors_rad)
             extra = f", candidate_errors_rad=[{errors}]"
         return (
-            f"PnPResult(cam_from_world={self.cam_from_world!r}, "
-            f"rms_error_rad={self.rms_error_rad:.3g}{extra})"
+            f"cam_from_world={self.cam_from_world!r}, rms_error_rad={self.rms_error_rad:.3g}{extra}"
         )
 
 

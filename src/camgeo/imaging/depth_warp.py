@@ -28,14 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
-from camgeo._validation import (
-    as_float_arrays,
-    broadcast_batch,
-    check_choice,
-    shape_error,
-    shape_text,
-)
+from camgeo import _backend, _validation
+from camgeo._validation import as_float_arrays, broadcast_batch, check_choice, shape_text
 from camgeo.camera.camera import Camera
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.imaging import sampling as _s
@@ -75,11 +69,11 @@ def _check_depth(depth, xp, image, name: str):
     shape = tuple(int(n) for n in depth.shape)
     if _backend.is_torch(image) and len(shape) == image.ndim:
         if shape[-3] != 1:
-            raise shape_error(name, "(..., 1, H, W) or (..., H, W)", shape)
+            raise _validation.shape_error(name, "(..., 1, H, W) or (..., H, W)", shape)
         depth = depth[..., 0, :, :]
         shape = shape[:-3] + shape[-2:]
     if len(shape) < 2:
-        raise shape_error(name, "(..., H, W)", shape)
+        raise _validation.shape_error(name, "(..., H, W)", shape)
     if any(n == 0 for n in shape):
         raise ValueError(f"{name} must not be empty; got shape {shape_text(shape)}")
     if not (_s.is_float(xp, depth.dtype) or _s.is_int(xp, depth.dtype)):

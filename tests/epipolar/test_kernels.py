@@ -15,6 +15,7 @@ from camgeo.epipolar.estimators import (
     fundamental_refit,
     homography_normal_dlt,
 )
+from camgeo.epipolar.solvers import homography_4pt
 from camgeo.epipolar.solvers._fundamental_7pt import _solve as solve_7pt_reference
 from camgeo.homogeneous import homography_dlt
 
@@ -64,14 +65,14 @@ def test_seven_point_kernel_matches_the_reference(rng):
     assert np.all(models[np.arange(3)[None] >= counts[:, None]] == 0.0)
 
 
-def test_four_point_kernel_matches_homography_dlt(rng):
+def test_four_point_kernel_matches_homography_4pt(rng):
     s = 1500
     src, dst = rng.uniform(0, 640, (s, 4, 2)), rng.uniform(0, 480, (s, 4, 2))
     src[:5, 2] = 0.5 * (src[:5, 0] + src[:5, 1])  # three collinear points
     dst[5:10, 3] = dst[5:10, 0]  # a repeated point
     h, valid = np.empty((s, 3, 3)), np.empty(s, dtype=bool)
     kernels.homography_4pt_batch(src, dst, h, valid)
-    reference, reference_valid = homography_dlt(src, dst, check_finite=False)
+    reference, reference_valid = homography_4pt(src, dst)
     np.testing.assert_array_equal(valid, reference_valid)
     assert not valid[:10].any() and valid[10:].mean() > 0.99
     scale = np.abs(reference).max(axis=(1, 2), keepdims=True)
@@ -244,20 +245,22 @@ def test_real_roots_of_polynomials(rng):
     assert kernels.real_roots(np.array([-2.0, 1.0, 0.0]), roots) == 1 and roots[0] == 2.0
 
 
-def test_compiled_levenberg_marquardt_matches_the_reference(rng, two_view, reference):
-    from camgeo.epipolar.decompose import _skew
+def test_compiled_levenberg_marquardt_matches_camgeo_optim(rng, two_view, reference):
+    """The private loop of ``refine_essential`` (C++, kept for RANSAC's local optimization)
+    converges where ``camgeo.optim`` does on the same cost (its path under ``reference()``)."""
     from camgeo.epipolar.estimators import refine_essential
+    from camgeo.lie import so3
 
     view = two_view(n=300, noise_px=0.5)
-    truth = _skew(np.asarray(view.cam2_from_cam1.translation)) @ np.asarray(
+    truth = so3.hat(np.asarray(view.cam2_from_cam1.translation)) @ np.asarray(
         view.cam2_from_cam1.rotation
     )
     start = truth / np.linalg.norm(truth) + 1e-3 * rng.normal(size=(3, 3))
     weights = rng.uniform(0.5, 1.0, 300)
     compiled = refine_essential(start, view.rays1, view.rays2, weights=weights)
     with reference():
-        vectorized = refine_essential(start, view.rays1, view.rays2, weights=weights)
-    np.testing.assert_allclose(compiled, vectorized, rtol=0, atol=1e-9)
+        optimized = refine_essential(start, view.rays1, view.rays2, weights=weights)
+    np.testing.assert_allclose(compiled, optimized, rtol=0, atol=1e-9)
     sign = np.sign(np.sum(compiled * truth))
     assert np.abs(compiled - sign * truth / np.linalg.norm(truth)).max() < 0.02
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from camgeo.epipolar import essential_from_pose, fundamental_7pt, fundamental_8pt, relpose_5pt
+from camgeo.epipolar.solvers import essential_8pt, homography_4pt
 from camgeo.epipolar.solvers._fundamental_7pt import MAX_SOLUTIONS as MAX_7PT
 from camgeo.epipolar.solvers._relpose_5pt import MAX_SOLUTIONS as MAX_5PT
 from camgeo.lie import Pose, so3
@@ -148,3 +149,44 @@ def test_fundamental_solvers_reject_bad_shapes():
         fundamental_8pt(np.ones((7, 2)), np.ones((7, 2)))
     with pytest.raises(ValueError, match="points2"):
         fundamental_8pt(np.ones((9, 2)), np.ones((9, 3)))
+
+
+def test_essential_8pt_recovers_ground_truth_and_planar_is_degenerate(rng):
+    rotations, translations, points, points2 = _batch(rng, 20, 12)
+    for k in range(20):
+        essential, valid = essential_8pt(points[k], points2[k])
+        truth = _unit(essential_from_pose(Pose(rotations[k], translations[k])))
+        assert valid and _distance_up_to_sign(essential, truth) < 1e-9
+        np.testing.assert_allclose(np.linalg.svd(essential, compute_uv=False),
+                                   [0.5**0.5, 0.5**0.5, 0.0], atol=1e-12)  # fmt: skip
+    flat = points[0].copy()
+    flat[:, 2] = 6.0  # a plane: the null space is not 1-D
+    moved = flat @ rotations[0].T + translations[0]
+    assert not essential_8pt(flat, moved)[1]
+
+
+def test_homography_4pt_recovers_ground_truth_batched_and_unbatched(rng):
+    s = 200
+    src = rng.uniform(0, 640, (s, 4, 2))
+    truth = np.eye(3) + rng.normal(0.0, 0.05, (s, 3, 3)) * [
+        [1, 1, 100],
+        [1, 1, 100],
+        [1e-4, 1e-4, 0],
+    ]
+    mapped = np.einsum("sij,snj->sni", truth, np.concatenate([src, np.ones((s, 4, 1))], axis=-1))
+    dst = mapped[..., :2] / mapped[..., 2:]
+    homographies, valid = homography_4pt(src, dst)
+    assert homographies.shape == (s, 3, 3) and valid.shape == (s,) and valid.all()
+    np.testing.assert_allclose(homographies, truth / truth[:, 2:, 2:], rtol=0, atol=1e-6)
+    single, single_valid = homography_4pt(src[0], dst[0])
+    assert single.shape == (3, 3) and bool(single_valid)
+    np.testing.assert_array_equal(single, homographies[0])
+    src[0, 2] = 0.5 * (src[0, 0] + src[0, 1])  # three collinear points
+    assert not homography_4pt(src, dst)[1][0]
+
+
+def test_homography_4pt_rejects_bad_shapes():
+    with pytest.raises(ValueError, match="pixels1 must have shape"):
+        homography_4pt(np.zeros((5, 2)), np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="pixels2 has S=2"):
+        homography_4pt(np.zeros((3, 4, 2)), np.zeros((2, 4, 2)))

@@ -16,6 +16,7 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo._validation import as_float_arrays
+from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
 
 __all__ = [
@@ -27,14 +28,6 @@ __all__ = [
 ]
 
 CAM2_FROM_CAM1 = ("cam2", "cam1")
-
-
-def _skew(v):
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
 
 
 def _np(value):
@@ -58,7 +51,7 @@ def essential_from_pose(cam2_from_cam1: Pose) -> np.ndarray:
     """
     if not isinstance(cam2_from_cam1, Pose):
         raise TypeError(f"cam2_from_cam1 must be a Pose; got {type(cam2_from_cam1).__name__}")
-    return _skew(_np(cam2_from_cam1.translation)) @ _np(cam2_from_cam1.rotation)
+    return so3.hat(_np(cam2_from_cam1.translation)) @ _np(cam2_from_cam1.rotation)
 
 
 def fundamental_from_essential(essential: Any, K1: Any, K2: Any) -> np.ndarray:

@@ -29,16 +29,19 @@ import numpy as np
 
 from camgeo import _compiled
 from camgeo.epipolar.metrics import ray_sampson_squared
+from camgeo.epipolar.solvers._essential_8pt import essential_8pt
 from camgeo.epipolar.solvers._fundamental_7pt import _solve as _solve_7pt
 from camgeo.epipolar.solvers._fundamental_8pt import (
     DEGENERATE_RTOL,
     fundamental_8pt,
     hartley_normalization,
 )
+from camgeo.epipolar.solvers._homography_4pt import _solve as _solve_4pt
 from camgeo.epipolar.solvers._relpose_5pt import _MIX as MIX_5PT
 from camgeo.epipolar.solvers._relpose_5pt import MAX_SOLUTIONS as MAX_5PT_SOLUTIONS
 from camgeo.epipolar.solvers._relpose_5pt import _solve as _solve_5pt
-from camgeo.homogeneous import homography_dlt
+from camgeo.lie import so3
+from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
 
 __all__ = ["FundamentalEstimator", "EssentialEstimator", "HomographyEstimator", "essential_8pt"]
 
@@ -85,6 +88,35 @@ def _compiled_score(kernel, models, indices, num_data, threshold_sq, bound, *dat
     return counts, costs
 
 
+class _CompiledScoring:
+    """``squared_errors`` and ``score`` of an estimator, by the kernels of ``camgeo._core.epipolar``
+    named ``_errors_kernel`` and ``_score_kernel`` on ``_kernel_data()``, or by the subclass's
+    ``_reference_errors`` inside ``with camgeo._compiled.references():``."""
+
+    _errors_kernel = ""
+    _score_kernel = ""
+
+    def _kernel_data(self):
+        return self.pixels1, self.pixels2
+
+    def squared_errors(self, models, indices=None):
+        """Squared residuals (M, n) in pixels^2 of models (M, 3, 3) on ``indices`` (or all)."""
+        kernels = _kernels()
+        if kernels is None:
+            return self._reference_errors(models, indices)
+        kernel = getattr(kernels, self._errors_kernel)
+        return _compiled_errors(kernel, models, indices, self.num_data, *self._kernel_data())
+
+    def score(self, models, indices, threshold_sq, bound=np.inf):
+        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
+        kernels = _kernels()
+        if kernels is None:
+            return _reference_score(self, models, indices, threshold_sq)
+        kernel = getattr(kernels, self._score_kernel)
+        data = self._kernel_data()
+        return _compiled_score(kernel, models, indices, self.num_data, threshold_sq, bound, *data)
+
+
 def _sampson_squared_pixels(fundamentals, h1, h2):
     """Squared Sampson distances (M, n) of homogeneous pixels (n, 3) under F (M, 3, 3)."""
     l2 = fundamentals @ h1.T  # (M, 3, n): F x1
@@ -126,13 +158,15 @@ def fundamental_refit(pixels1, pixels2, indices):
     return fundamental, bool(valid)
 
 
-class FundamentalEstimator:
+class FundamentalEstimator(_CompiledScoring):
     """Pixel correspondences for :func:`camgeo.robust.ransac`: 7-point samples, Sampson errors.
 
     Models are ``F`` (3, 3) in pixels, ``x2^T F x1 = 0``, unit norm, rank 2.
     """
 
     sample_size = 7
+    _errors_kernel = "sampson_errors"
+    _score_kernel = "sampson_score"
 
     def __init__(self, pixels1: np.ndarray, pixels2: np.ndarray):
         self.pixels1 = np.ascontiguousarray(pixels1, dtype=np.float64)
@@ -162,22 +196,10 @@ class FundamentalEstimator:
         models /= np.linalg.norm(models, axis=(-2, -1), keepdims=True).clip(1e-300)
         return models, counts
 
-    def squared_errors(self, models, indices=None):
-        kernels = _kernels()
-        if kernels is not None:
-            return _compiled_errors(kernels.sampson_errors, models, indices, self.num_data,
-                                    self.pixels1, self.pixels2)  # fmt: skip
+    def _reference_errors(self, models, indices):
         if indices is None:
             return _sampson_squared_pixels(models, self._h1, self._h2)
         return _sampson_squared_pixels(models, self._h1[indices], self._h2[indices])
-
-    def score(self, models, indices, threshold_sq, bound=np.inf):
-        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
-        kernels = _kernels()
-        if kernels is None:
-            return _reference_score(self, models, indices, threshold_sq)
-        return _compiled_score(kernels.sampson_score, models, indices, self.num_data,
-                               threshold_sq, bound, self.pixels1, self.pixels2)  # fmt: skip
 
     def refine(self, model, inliers):
         fundamental, valid = fundamental_refit(self.pixels1, self.pixels2, inliers)
@@ -187,40 +209,14 @@ class FundamentalEstimator:
         return _band_probability(threshold, self._area, self._diagonal)
 
 
-def essential_8pt(rays1, rays2):
-    """Least-squares essential matrix of N >= 8 ray pairs, projected to singular values (1, 1, 0).
-
-    Returns ``(E, valid)``; ``valid`` is False when the null space is not 1-D.
-    """
-    system = (rays2[:, :, None] * rays1[:, None, :]).reshape(-1, 9)
-    eigenvalues, vectors = np.linalg.eigh(system.T @ system)
-    sv = np.sqrt(np.clip(eigenvalues, 0.0, None))
-    valid = bool(np.all(np.isfinite(sv)) and sv[1] > 1e-6 * sv[-1])
-    u, _, vt = np.linalg.svd(vectors[:, 0].reshape(3, 3))
-    e = u @ np.diag([1.0, 1.0, 0.0]) @ vt / np.sqrt(2.0)
-    return e, valid
-
-
-def _so3_exp(w):
-    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) (Rodrigues)."""
-    angle = np.linalg.norm(w, axis=-1)[..., None, None]
-    k = np.zeros(w.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    k = k - np.swapaxes(k, -1, -2)
-    small = angle < 1e-8
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
-    return np.eye(3) + a * k + b * (k @ k)
-
-
 # Levenberg-Marquardt of refine_essential: iterations, the step of the forward differences
 # (in radians: about sqrt(eps) for residuals of order 1), and the initial damping.
 _LM_ITERATIONS = 10
 _LM_DIFF_STEP = 1e-7
 _LM_DAMPING = 1e-4
 # The rotations (6, 2, 3, 3) of the 6 forward-difference steps (of U, then of V).
-_LM_ROT_STEPS = np.ascontiguousarray(_so3_exp((_LM_DIFF_STEP * np.eye(6)).reshape(6, 2, 3)))
+_LM_ROT_STEPS = np.ascontiguousarray(so3.exp((_LM_DIFF_STEP * np.eye(6)).reshape(6, 2, 3)))
+_ESSENTIAL_DIAG = np.diag([1.0, 1.0, 0.0]) / np.sqrt(2.0)
 
 
 def _signed_sampson(essentials, rays1, rays2):
@@ -240,8 +236,9 @@ def refine_essential(essential, rays1, rays2, iterations=_LM_ITERATIONS, weights
     damping of Levenberg-Marquardt takes care of the redundant direction).
     The Jacobian is taken by forward differences, evaluated for the 6
     perturbed models at once. ``weights`` (n,), optional, weigh the squared
-    residuals (iteratively reweighted least squares). Returns the refined
-    ``E`` (unit norm), or None for fewer than 6 pairs.
+    residuals (iteratively reweighted least squares). At most ``iterations``
+    rounds of up to 4 damped solves. Returns the refined ``E`` (unit norm), or
+    None for fewer than 6 pairs.
     """
     sqrt_w = 1.0 if weights is None else np.sqrt(weights)
     if len(rays1) < 6:
@@ -252,53 +249,48 @@ def refine_essential(essential, rays1, rays2, iterations=_LM_ITERATIONS, weights
     v = vt.T
     if np.linalg.det(v) < 0:
         v = -v
-    diag = np.diag([1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    rot_steps = _LM_ROT_STEPS
     kernels = _kernels()
-    if kernels is not None:  # the same loop, compiled
-        sqrt_w = np.broadcast_to(np.asarray(sqrt_w, dtype=np.float64), (len(rays1),))
-        out = np.empty((3, 3))
-        kernels.refine_essential_lm(
-            np.ascontiguousarray(u, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64),
-            np.ascontiguousarray(rays1, dtype=np.float64),
-            np.ascontiguousarray(rays2, dtype=np.float64), np.ascontiguousarray(sqrt_w),
-            rot_steps, int(iterations), _LM_DIFF_STEP, _LM_DAMPING, out,
-        )  # fmt: skip
-        return out
-
-    def model(u, v):
-        return u @ diag @ v.T
-
-    r = _signed_sampson(model(u, v)[None], rays1, rays2)[0] * sqrt_w
-    cost = float(r @ r)
-    damping = _LM_DAMPING
-    for _ in range(iterations):
-        us = u @ rot_steps[:, 0]
-        vs = v @ rot_steps[:, 1]
-        moved = _signed_sampson(us @ diag @ np.swapaxes(vs, -1, -2), rays1, rays2) * sqrt_w
-        jac = (moved - r) / (_LM_DIFF_STEP)  # (6, n)
-        jtj = jac @ jac.T
-        g = jac @ r
-        improved = False
-        for _ in range(4):
-            delta = -np.linalg.solve(jtj + damping * (np.diag(np.diag(jtj)) + 1e-12 * np.eye(6)), g)
-            rot = _so3_exp(delta.reshape(2, 3))
-            nu, nv = u @ rot[0], v @ rot[1]
-            nr = _signed_sampson(model(nu, nv)[None], rays1, rays2)[0] * sqrt_w
-            new_cost = float(nr @ nr)
-            if new_cost < cost:
-                u, v, r = nu, nv, nr
-                improved = cost - new_cost > 1e-10 * cost
-                cost = new_cost
-                damping *= 0.3
-                break
-            damping *= 10.0
-        if not improved:
-            break
-    return model(u, v)
+    if kernels is None:
+        return _refine_essential_optim(u, v, rays1, rays2, 4 * int(iterations), weights)
+    # A private loop (C++, cpp/epipolar/refine_essential.cpp) for speed: RANSAC's local
+    # optimization calls it per hypothesis, where building a camgeo.optim Problem costs more
+    # than the fit; tests/epipolar/test_kernels.py holds it to camgeo.optim.
+    sqrt_w = np.broadcast_to(np.asarray(sqrt_w, dtype=np.float64), (len(rays1),))
+    out = np.empty((3, 3))
+    kernels.refine_essential_lm(
+        np.ascontiguousarray(u, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64),
+        np.ascontiguousarray(rays1, dtype=np.float64),
+        np.ascontiguousarray(rays2, dtype=np.float64), np.ascontiguousarray(sqrt_w),
+        _LM_ROT_STEPS, int(iterations), _LM_DIFF_STEP, _LM_DAMPING, out,
+    )  # fmt: skip
+    return out
 
 
-class EssentialEstimator:
+def _refine_essential_optim(u, v, rays1, rays2, max_iterations, weights=None):
+    """The reference of :func:`refine_essential`: the same cost and Jacobian, by camgeo.optim.
+
+    The parameters are the step ``(a, b)`` (6,) from the start, ``E = U exp(a) D (V exp(b))^T``.
+    """
+    steps = _LM_DIFF_STEP * np.eye(6)
+
+    def essentials(deltas):
+        rot = so3.exp(deltas.reshape(-1, 2, 3))
+        return (u @ rot[:, 0]) @ _ESSENTIAL_DIAG @ np.swapaxes(v @ rot[:, 1], -1, -2)
+
+    def sampson(delta):
+        moved = essentials(np.concatenate([delta[None], delta + steps]))
+        values = _signed_sampson(moved, rays1, rays2)
+        return values[0], [((values[1:] - values[0]) / _LM_DIFF_STEP).T]
+
+    problem = Problem(
+        [ParameterBlock("step", np.zeros(6))],
+        [ResidualGroup("sampson", sampson, ["step"], weights=weights)],
+    )
+    result = solve_least_squares(problem, max_iterations=max_iterations)
+    return essentials(np.asarray(result.values["step"])[None])[0]
+
+
+class EssentialEstimator(_CompiledScoring):
     """Ray pairs for :func:`camgeo.robust.ransac`: 5-point samples, Sampson errors in pixels.
 
     Parameters
@@ -315,6 +307,8 @@ class EssentialEstimator:
     """
 
     sample_size = 5
+    _errors_kernel = "ray_sampson_errors"
+    _score_kernel = "ray_sampson_score"
 
     def __init__(self, rays1, rays2, focal_px, *, usable=None, image_area_px=None):
         self.rays1 = np.ascontiguousarray(rays1, dtype=np.float64)
@@ -337,12 +331,10 @@ class EssentialEstimator:
             return models, counts
         return _solve_5pt(self.rays1[samples], self.rays2[samples])
 
-    def squared_errors(self, models, indices=None):
-        kernels = _kernels()
-        if kernels is not None:
-            data = (self.rays1, self.rays2, self._usable_mask(), self._f2)
-            return _compiled_errors(kernels.ray_sampson_errors, models, indices, self.num_data,
-                                    *data)  # fmt: skip
+    def _kernel_data(self):
+        return self.rays1, self.rays2, self._usable_mask(), self._f2
+
+    def _reference_errors(self, models, indices):
         if indices is None:
             errors = ray_sampson_squared(models, self.rays1, self.rays2) * self._f2
             usable = self._usable
@@ -353,15 +345,6 @@ class EssentialEstimator:
         if usable is not None:
             errors[:, ~usable] = np.inf
         return errors
-
-    def score(self, models, indices, threshold_sq, bound=np.inf):
-        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
-        kernels = _kernels()
-        if kernels is None:
-            return _reference_score(self, models, indices, threshold_sq)
-        return _compiled_score(kernels.ray_sampson_score, models, indices, self.num_data,
-                               threshold_sq, bound, self.rays1, self.rays2,
-                               self._usable_mask(), self._f2)  # fmt: skip
 
     def _usable_mask(self):
         if self._usable_all is None:
@@ -431,7 +414,7 @@ def _homography_from_normal(normal, params):
     return h / (h22 if abs(h22) > _H_RTOL * norm else np.copysign(norm, h22)), bool(valid)
 
 
-class HomographyEstimator:
+class HomographyEstimator(_CompiledScoring):
     """Pixel correspondences for :func:`camgeo.robust.ransac`: 4-point DLT, transfer errors.
 
     Models are ``img2_from_img1`` (3, 3); the residual is the distance in
@@ -440,6 +423,8 @@ class HomographyEstimator:
     """
 
     sample_size = 4
+    _errors_kernel = "transfer_errors"
+    _score_kernel = "transfer_score"
 
     def __init__(self, pixels1, pixels2):
         self.pixels1 = np.ascontiguousarray(pixels1, dtype=np.float64)
@@ -458,22 +443,10 @@ class HomographyEstimator:
             dst = np.ascontiguousarray(self.pixels2[samples])
             kernels.homography_4pt_batch(src, dst, h, valid)
             return h[:, None], valid[:, None]
-        h, valid = homography_dlt(self.pixels1[samples], self.pixels2[samples], check_finite=False)
+        h, valid = _solve_4pt(self.pixels1[samples], self.pixels2[samples])
         return np.asarray(h)[:, None], np.asarray(valid)[:, None]
 
-    def score(self, models, indices, threshold_sq, bound=np.inf):
-        """Inlier counts (M,) and MSAC costs (M,) of models (M, 3, 3) on ``indices`` (or all)."""
-        kernels = _kernels()
-        if kernels is None:
-            return _reference_score(self, models, indices, threshold_sq)
-        return _compiled_score(kernels.transfer_score, models, indices, self.num_data,
-                               threshold_sq, bound, self.pixels1, self.pixels2)  # fmt: skip
-
-    def squared_errors(self, models, indices=None):
-        kernels = _kernels()
-        if kernels is not None:
-            return _compiled_errors(kernels.transfer_errors, models, indices, self.num_data,
-                                    self.pixels1, self.pixels2)  # fmt: skip
+    def _reference_errors(self, models, indices):
         h1 = self._h1 if indices is None else self._h1[indices]
         p2 = self.pixels2 if indices is None else self.pixels2[indices]
         mapped = models @ h1.T  # (M, 3, n)

@@ -17,8 +17,9 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo._validation import as_float_arrays, check_positive
-from camgeo.epipolar.decompose import CAM2_FROM_CAM1, _skew
+from camgeo.epipolar.decompose import CAM2_FROM_CAM1
 from camgeo.epipolar.estimators import _signed_sampson
+from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
 from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
 
@@ -90,8 +91,8 @@ def refine_relative_pose(
     def sampson(pose):
         rotation = np.asarray(pose.rotation)
         translation = np.asarray(pose.translation)
-        base = _skew(translation) @ rotation
-        moved = _skew(d_rot @ translation + d_trans) @ (d_rot @ rotation)  # (6, 3, 3)
+        base = so3.hat(translation) @ rotation
+        moved = so3.hat(d_rot @ translation + d_trans) @ (d_rot @ rotation)  # (6, 3, 3)
         values = _signed_sampson(np.concatenate([base[None], moved]), y1, y2) * focal
         jac = (values[1:] - values[0]) / _DIFF_STEP  # (6, N)
         return values[0], [jac.T]

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from camgeo.epipolar.solvers._samples import sample_pairs
+
 __all__ = ["fundamental_7pt", "MAX_SOLUTIONS"]
 
 MAX_SOLUTIONS = 3
@@ -54,16 +56,7 @@ def fundamental_7pt(points1, points2):
     >>> bool(count >= 1 and np.abs(np.einsum("ni,ij,nj->n", h2, fundamentals[0], h1)).max() < 1e-9)
     True
     """
-    points1 = np.asarray(points1, dtype=np.float64)
-    points2 = np.asarray(points2, dtype=np.float64)
-    single = points1.ndim == 2
-    if single:
-        points1, points2 = points1[None], points2[None]
-    for name, pts in (("points1", points1), ("points2", points2)):
-        if pts.ndim != 3 or pts.shape[1:] != (7, 2):
-            raise ValueError(f"{name} must have shape (S, 7, 2) or (7, 2); got {pts.shape}")
-    if points1.shape != points2.shape:
-        raise ValueError(f"points1 has S={points1.shape[0]} but points2 has S={points2.shape[0]}")
+    points1, points2, single = sample_pairs(("points1", "points2"), points1, points2, 7, 2)
     out, counts = _solve(points1, points2)
     return (out[0], counts[0]) if single else (out, counts)
 

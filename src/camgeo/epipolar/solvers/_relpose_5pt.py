@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from camgeo.epipolar.solvers import _poly
+from camgeo.epipolar.solvers._samples import sample_pairs
 
 __all__ = ["relpose_5pt", "MAX_SOLUTIONS"]
 
@@ -78,16 +79,7 @@ def relpose_5pt(rays1, rays2):
     ...          for e in essentials[:count]) < 1e-9)
     True
     """
-    rays1 = np.asarray(rays1, dtype=np.float64)
-    rays2 = np.asarray(rays2, dtype=np.float64)
-    single = rays1.ndim == 2
-    if single:
-        rays1, rays2 = rays1[None], rays2[None]
-    for name, rays in (("rays1", rays1), ("rays2", rays2)):
-        if rays.ndim != 3 or rays.shape[1:] != (5, 3):
-            raise ValueError(f"{name} must have shape (S, 5, 3) or (5, 3); got {rays.shape}")
-    if rays1.shape != rays2.shape:
-        raise ValueError(f"rays1 has S={rays1.shape[0]} but rays2 has S={rays2.shape[0]}")
+    rays1, rays2, single = sample_pairs(("rays1", "rays2"), rays1, rays2, 5, 3)
     essentials, counts = _solve(rays1, rays2)
     if single:
         return essentials[0], counts[0]

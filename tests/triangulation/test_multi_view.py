@@ -423,3 +423,41 @@ def test_triangulate_points_rejects_bad_input():
 
 def test_reasons_are_named():
     assert REASONS[0] == "ok" and len(set(REASONS)) == len(REASONS)
+
+
+def test_refinement_matches_camgeo_optim_on_the_same_problem():
+    """The private per-point loop of ``triangulation/refine.py`` (kept for speed: P independent
+    3-parameter problems in compiled passes) lands where ``camgeo.optim`` lands."""
+    from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
+
+    points, cameras, obs = _scene(11, "distorted", num_points=80, num_cameras=3, noise_px=0.5)
+    start = triangulate_points(cameras, obs)
+    refined = triangulate_points(cameras, obs, refine=True, max_iterations=100)
+    seen = start.valid & refined.valid
+    assert seen.sum() > 40
+    use = seen[obs.point_idx]
+    point_idx, image_idx, pixels = obs.point_idx[use], obs.image_idx[use], obs.pixels[use]
+    slot = np.cumsum(seen) - 1  # the row of each seen point in the block family
+
+    def reprojection(values):
+        residuals = np.empty((len(point_idx), 2))
+        jacobians = np.empty((len(point_idx), 2, 3))
+        for i, camera in enumerate(cameras):
+            rows = np.flatnonzero(image_idx == i)
+            rotation = np.asarray(camera.cam_from_world.rotation)
+            cam = values[slot[point_idx[rows]]] @ rotation.T
+            cam = cam + np.asarray(camera.cam_from_world.translation)
+            uv, _, d_cam, _ = camera.model.project_with_jacobians(cam)
+            residuals[rows] = np.asarray(uv) - pixels[rows]
+            jacobians[rows] = np.asarray(d_cam) @ rotation
+        return residuals, [jacobians]
+
+    problem = Problem(
+        [ParameterBlock("points", start.points_world[seen])],
+        [ResidualGroup("pixels", reprojection, ["points"], indices=[slot[point_idx]])],
+    )
+    result = solve_least_squares(problem, max_iterations=200)
+    assert result.success
+    np.testing.assert_allclose(
+        refined.points_world[seen], result.values["points"], rtol=0, atol=1e-8
+    )

@@ -123,6 +123,8 @@ def refine_points(views: Views, points: np.ndarray, active: np.ndarray, max_iter
     its distance from the origin, its cost decrease (or the decrease its step
     predicts) below 1e-12 of its cost, or its damping grows past 1e10.
     """
+    # A private loop, not camgeo.optim, for speed: P independent 3 x 3 problems step together in
+    # compiled passes; tests/triangulation/test_multi_view.py holds it to camgeo.optim.
     kernels = _compiled.core("triangulation")
     num_points = len(points)
     points = points.copy()

@@ -251,6 +251,8 @@ def test_refine_relative_pose_through_optim_recovers_truth(two_view):
         refine_relative_pose(problem.rays1[:5], problem.rays2[:5], start, focal_px=500.0)
     with pytest.raises(ValueError, match="focal_px"):
         refine_relative_pose(problem.rays1, problem.rays2, start, focal_px=0.0)
+    with pytest.raises(TypeError, match="cam2_from_cam1 must be a Pose"):
+        refine_relative_pose(problem.rays1, problem.rays2, np.eye(4), focal_px=500.0)
 
 
 def test_estimators_follow_the_engine_protocol(two_view):

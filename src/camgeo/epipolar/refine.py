@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
-from camgeo._validation import as_float_arrays, check_positive
+from camgeo._validation import check_positive
 from camgeo.epipolar.decompose import CAM2_FROM_CAM1
 from camgeo.epipolar.estimators import _signed_sampson
 from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
 from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
+from camgeo.triangulation.two_view import ray_pairs_and_pose
 
 __all__ = ["refine_relative_pose"]
 
@@ -59,6 +59,13 @@ def refine_relative_pose(
         The refined ``cam2_from_cam1``, translation of norm 1 (its scale is
         unknown from two views).
 
+    Raises
+    ------
+    ValueError
+        N < 6, different N, non-finite rays, a batch of poses, focal_px <= 0.
+    TypeError
+        If ``cam2_from_cam1`` is not a Pose.
+
     Examples
     --------
     >>> import numpy as np
@@ -74,14 +81,8 @@ def refine_relative_pose(
     >>> bool(refined.rotation_angle_to(truth) < 1e-8)
     True
     """
-    _, (y1, y2), sizes = as_float_arrays(
-        {"rays1": (rays1, "(N, 3)"), "rays2": (rays2, "(N, 3)")},
-        min_sizes={"N": 6},
-        xp=_backend.numpy_xp,
-    )
+    y1, y2, rotation, translation = ray_pairs_and_pose(rays1, rays2, cam2_from_cam1, min_pairs=6)
     focal = check_positive("focal_px", focal_px)
-    y1 = np.asarray(y1, dtype=np.float64)
-    y2 = np.asarray(y2, dtype=np.float64)
     y1 = y1 / np.linalg.norm(y1, axis=1, keepdims=True)
     y2 = y2 / np.linalg.norm(y2, axis=1, keepdims=True)
     steps = Pose.exp(_DIFF_STEP * np.eye(6))
@@ -97,11 +98,7 @@ def refine_relative_pose(
         jac = (values[1:] - values[0]) / _DIFF_STEP  # (6, N)
         return values[0], [jac.T]
 
-    start = Pose(
-        _backend.to_numpy(cam2_from_cam1.rotation).astype(np.float64),
-        _backend.to_numpy(cam2_from_cam1.translation).astype(np.float64),
-        frames=CAM2_FROM_CAM1,
-    )
+    start = Pose(rotation, translation, frames=CAM2_FROM_CAM1)
     problem = Problem(
         [ParameterBlock("cam2_from_cam1", start)],
         [

@@ -75,11 +75,31 @@ def triangulate_two_view(
     (array([[0.5, 0.2, 4. ]]), array([ True]))
     """
     check_choice("method", method, ("linear", "midpoint"))
+    y1, y2, rotation, translation = ray_pairs_and_pose(
+        rays1, rays2, cam2_from_cam1, check_finite=check_finite
+    )
+    return triangulate_rays(y1, y2, rotation, translation, method)
+
+
+def ray_pairs_and_pose(rays1, rays2, cam2_from_cam1, *, min_pairs=None, check_finite=True):
+    """The checked arguments of a two-view function on rays: ``(y1, y2, rotation, translation)``.
+
+    ``y1, y2`` (N, 3) float64 NumPy (N >= ``min_pairs`` where given); the single pose
+    ``cam2_from_cam1`` as its rotation (3, 3) and translation (3,), float64 NumPy.
+
+    Raises
+    ------
+    TypeError
+        If ``cam2_from_cam1`` is not a Pose.
+    ValueError
+        Wrong shapes, different N, too few pairs, non-finite values, a batch of poses.
+    """
     if not isinstance(cam2_from_cam1, Pose):
         raise TypeError(f"cam2_from_cam1 must be a Pose; got {type(cam2_from_cam1).__name__}")
     _, (y1, y2), _ = as_float_arrays(
         {"rays1": (rays1, "(N, 3)"), "rays2": (rays2, "(N, 3)")},
         check_finite=check_finite,
+        min_sizes=None if min_pairs is None else {"N": min_pairs},
         xp=_backend.numpy_xp,
     )
     y1, y2 = np.asarray(y1, dtype=np.float64), np.asarray(y2, dtype=np.float64)
@@ -87,7 +107,7 @@ def triangulate_two_view(
     translation = _backend.to_numpy(cam2_from_cam1.translation).astype(np.float64)
     if rotation.shape != (3, 3):
         raise ValueError(f"cam2_from_cam1 must be a single Pose; got shape {rotation.shape[:-2]}")
-    return triangulate_rays(y1, y2, rotation, translation, method)
+    return y1, y2, rotation, translation
 
 
 def triangulate_rays(y1, y2, rotation, translation, method="linear"):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from camgeo.epipolar.solvers._samples import sample_pairs
+from camgeo.epipolar.solvers._samples import padded_solutions, sample_pairs
 
 __all__ = ["fundamental_7pt", "MAX_SOLUTIONS"]
 
@@ -97,11 +97,4 @@ def _solve(points1, points2):
     real = (np.abs(roots.imag) <= _IMAG_RTOL * (np.abs(roots) + 1.0)) & (ok & cubic)[:, None]
     a = roots.real
     cands = f2[:, None] + a[:, :, None, None] * d[:, None]
-    norms = np.linalg.norm(cands.reshape(s, 3, 9), axis=-1)
-    real &= norms > 0
-    cands = cands / np.where(real, norms, 1.0)[..., None, None]
-    order = np.argsort(~real, axis=1, kind="stable")
-    out = np.take_along_axis(cands, order[..., None, None], axis=1)
-    counts = real.sum(axis=1)
-    out[np.arange(MAX_SOLUTIONS)[None, :] >= counts[:, None]] = 0.0
-    return out, counts
+    return padded_solutions(cands, real)

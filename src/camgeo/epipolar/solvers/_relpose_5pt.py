@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from camgeo.epipolar.solvers import _poly
-from camgeo.epipolar.solvers._samples import sample_pairs
+from camgeo.epipolar.solvers._samples import padded_solutions, sample_pairs
 
 __all__ = ["relpose_5pt", "MAX_SOLUTIONS"]
 
@@ -125,15 +125,7 @@ def _solve(rays1, rays2):
     xyz = vectors[:, 6:9] / safe_w[:, None]  # (S, 3, 10)
     coeffs = np.concatenate([xyz, np.ones((s, 1, MAX_SOLUTIONS))], axis=1)  # (S, 4, 10)
     candidates = np.einsum("sak,saij->skij", coeffs, basis)
-    norms = np.linalg.norm(candidates.reshape(s, MAX_SOLUTIONS, 9), axis=-1)
-    real &= norms > 0
-    candidates = candidates / np.where(real, norms, 1.0)[..., None, None]
-    # Compact the real solutions into the leading slots.
-    order = np.argsort(~real, axis=1, kind="stable")
-    out = np.take_along_axis(candidates, order[..., None, None], axis=1)
-    counts = real.sum(axis=1)
-    out[np.arange(MAX_SOLUTIONS)[None, :] >= counts[:, None]] = 0.0
-    return out, counts
+    return padded_solutions(candidates, real)
 
 
 def _constraints(e):

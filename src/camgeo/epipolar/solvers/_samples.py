@@ -1,10 +1,11 @@
-"""The argument check the minimal solvers share: one sample ``(k, d)`` or a batch ``(S, k, d)``."""
+"""What the minimal solvers share: the argument check of one sample ``(k, d)`` or a batch
+``(S, k, d)``, and the padded layout of their solutions."""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sample_pairs"]
+__all__ = ["padded_solutions", "sample_pairs"]
 
 
 def sample_pairs(names, first, second, size, dim):
@@ -31,3 +32,19 @@ def sample_pairs(names, first, second, size, dim):
             f"{names[0]} has S={first.shape[0]} but {names[1]} has S={second.shape[0]}"
         )
     return first, second, single
+
+
+def padded_solutions(candidates, real):
+    """Unit-norm real solutions in the leading slots: ``(out (S, K, 3, 3), counts (S,))``.
+
+    ``candidates`` (S, K, 3, 3) are the solutions of each sample, ``real`` (S, K) marks those
+    that count; a zero matrix never counts. Slots past ``counts`` hold zeros.
+    """
+    norms = np.linalg.norm(candidates.reshape(candidates.shape[:2] + (9,)), axis=-1)
+    real = real & (norms > 0)
+    candidates = candidates / np.where(real, norms, 1.0)[..., None, None]
+    order = np.argsort(~real, axis=1, kind="stable")
+    out = np.take_along_axis(candidates, order[..., None, None], axis=1)
+    counts = real.sum(axis=1)
+    out[np.arange(candidates.shape[1])[None, :] >= counts[:, None]] = 0.0
+    return out, counts

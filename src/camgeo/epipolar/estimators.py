@@ -12,15 +12,15 @@ probability for the engine's test against chance.
   samples; the ray-space Sampson error (tangent-plane gradient) times the
   mean focal length squared, so that the threshold is in pixels; the linear
   8-point on rays projected onto the essential manifold on inliers.
-- :class:`HomographyEstimator`: pixels; the foundation's batched normalized
-  DLT on 4-point samples; the squared transfer error in image 2.
+- :class:`HomographyEstimator`: pixels; :func:`~camgeo.epipolar.solvers.homography_4pt`
+  on 4-point samples; the squared transfer error in image 2.
 
 Each also has the engine's optional ``score`` (inlier counts and MSAC costs
 without the models x points array). The estimators run on the compiled
 kernels of ``camgeo._core.epipolar`` (C++, ``cpp/epipolar/``: the 5-, 7- and
 4-point solvers, the scores and errors, the least-squares refits, the
-Levenberg-Marquardt loop); the vectorized code above stays the reference, and
-``with camgeo._compiled.references():`` runs it (the tests compare the two).
+Levenberg-Marquardt loop); the vectorized code (for the loop, ``camgeo.optim``) stays the
+reference, and ``with camgeo._compiled.references():`` runs it (the tests compare the two).
 """
 
 from __future__ import annotations

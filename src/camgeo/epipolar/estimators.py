@@ -10,8 +10,8 @@ probability for the engine's test against chance.
   inliers.
 - :class:`EssentialEstimator`: unit rays of any camera model; 5-point
   samples; the ray-space Sampson error (tangent-plane gradient) times the
-  mean focal length squared, so that the threshold is in pixels; the linear
-  8-point on rays projected onto the essential manifold on inliers.
+  mean focal length squared, so that the threshold is in pixels;
+  Levenberg-Marquardt on the Sampson errors of the inliers (``refine_essential``).
 - :class:`HomographyEstimator`: pixels; :func:`~camgeo.epipolar.solvers.homography_4pt`
   on 4-point samples; the squared transfer error in image 2.
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from camgeo._validation import shape_error
+from camgeo.epipolar.solvers._samples import padded_solutions, sample_pairs
 
 __all__ = ["fundamental_7pt", "MAX_SOLUTIONS"]
 
@@ -56,16 +56,7 @@ def fundamental_7pt(points1, points2):
     >>> bool(count >= 1 and np.abs(np.einsum("ni,ij,nj->n", h2, fundamentals[0], h1)).max() < 1e-9)
     True
     """
-    points1 = np.asarray(points1, dtype=np.float64)
-    points2 = np.asarray(points2, dtype=np.float64)
-    single = points1.ndim == 2
-    if single:
-        points1, points2 = points1[None], points2[None]
-    for name, pts in (("points1", points1), ("points2", points2)):
-        if pts.ndim != 3 or pts.shape[1:] != (7, 2):
-            raise shape_error(name, "(S, 7, 2) or (7, 2)", pts)
-    if points1.shape != points2.shape:
-        raise ValueError(f"points1 has S={points1.shape[0]} but points2 has S={points2.shape[0]}")
+    points1, points2, single = sample_pairs(("points1", "points2"), points1, points2, 7, 2)
     out, counts = _solve(points1, points2)
     return (out[0], counts[0]) if single else (out, counts)
 
@@ -106,11 +97,4 @@ def _solve(points1, points2):
     real = (np.abs(roots.imag) <= _IMAG_RTOL * (np.abs(roots) + 1.0)) & (ok & cubic)[:, None]
     a = roots.real
     cands = f2[:, None] + a[:, :, None, None] * d[:, None]
-    norms = np.linalg.norm(cands.reshape(s, 3, 9), axis=-1)
-    real &= norms > 0
-    cands = cands / np.where(real, norms, 1.0)[..., None, None]
-    order = np.argsort(~real, axis=1, kind="stable")
-    out = np.take_along_axis(cands, order[..., None, None], axis=1)
-    counts = real.sum(axis=1)
-    out[np.arange(MAX_SOLUTIONS)[None, :] >= counts[:, None]] = 0.0
-    return out, counts
+    return padded_solutions(cands, real)

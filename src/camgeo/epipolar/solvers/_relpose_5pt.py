@@ -18,6 +18,7 @@ import numpy as np
 
 from camgeo._validation import shape_error
 from camgeo.epipolar.solvers import _poly
+from camgeo.epipolar.solvers._samples import padded_solutions, sample_pairs
 
 __all__ = ["relpose_5pt", "MAX_SOLUTIONS"]
 
@@ -70,16 +71,7 @@ def relpose_5pt(rays1, rays2):
     ...          for e in essentials[:count]) < 1e-9)
     True
     """
-    rays1 = np.asarray(rays1, dtype=np.float64)
-    rays2 = np.asarray(rays2, dtype=np.float64)
-    single = rays1.ndim == 2
-    if single:
-        rays1, rays2 = rays1[None], rays2[None]
-    for name, rays in (("rays1", rays1), ("rays2", rays2)):
-        if rays.ndim != 3 or rays.shape[1:] != (5, 3):
-            raise shape_error(name, "(S, 5, 3) or (5, 3)", rays)
-    if rays1.shape != rays2.shape:
-        raise ValueError(f"rays1 has S={rays1.shape[0]} but rays2 has S={rays2.shape[0]}")
+    rays1, rays2, single = sample_pairs(("rays1", "rays2"), rays1, rays2, 5, 3)
     essentials, counts = _solve(rays1, rays2)
     if single:
         return essentials[0], counts[0]
@@ -125,15 +117,7 @@ def _solve(rays1, rays2):
     xyz = vectors[:, 6:9] / safe_w[:, None]  # (S, 3, 10)
     coeffs = np.concatenate([xyz, np.ones((s, 1, MAX_SOLUTIONS))], axis=1)  # (S, 4, 10)
     candidates = np.einsum("sak,saij->skij", coeffs, basis)
-    norms = np.linalg.norm(candidates.reshape(s, MAX_SOLUTIONS, 9), axis=-1)
-    real &= norms > 0
-    candidates = candidates / np.where(real, norms, 1.0)[..., None, None]
-    # Compact the real solutions into the leading slots.
-    order = np.argsort(~real, axis=1, kind="stable")
-    out = np.take_along_axis(candidates, order[..., None, None], axis=1)
-    counts = real.sum(axis=1)
-    out[np.arange(MAX_SOLUTIONS)[None, :] >= counts[:, None]] = 0.0
-    return out, counts
+    return padded_solutions(candidates, real)
 
 
 def _constraints(e):

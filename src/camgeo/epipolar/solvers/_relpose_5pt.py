@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from camgeo._validation import shape_error
 from camgeo.epipolar.solvers import _poly
 from camgeo.epipolar.solvers._samples import padded_solutions, sample_pairs
 

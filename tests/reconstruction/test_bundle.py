@@ -14,11 +14,8 @@ from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.lie.se3 import Pose
 from camgeo.observations import Observations
-from camgeo.reconstruction.bundle import (
-    _generic_reprojection,
-    _kernel_params,
-    bundle_adjust,
-)
+from camgeo.reconstruction._bundle_problem import _generic_reprojection, _kernel_params
+from camgeo.reconstruction.bundle import bundle_adjust
 from camgeo.testing.bundle_scenes import make_bundle_scene
 
 kernels = _compiled.core("reconstruction")

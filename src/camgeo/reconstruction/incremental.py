@@ -443,58 +443,93 @@ def reconstruct(
     if check_positive("growth", growth) <= 1.0:
         raise ValueError(f"growth must be > 1; got {growth:g}")
     make_loss(loss, threshold_px)  # refuse an unknown loss before any work
+    options = _Options(
+        threshold_px=threshold_px,
+        min_angle_deg=min_angle_deg,
+        min_register_points=min_register_points,
+        loss=loss,
+        refine_intrinsics=tuple(refine_intrinsics),
+        growth=growth,
+        progress=progress,
+    )
     rng = as_rng(rng)
     model = _Model(observations, cameras, float(threshold_px))
-    history: list[str] = []
-    unregistered: dict[int, str] = {}
-
-    def fail(reason: str) -> ReconstructionResult:
-        return ReconstructionResult(
-            tuple(None for _ in cameras),
-            model.points,
-            model.valid,
-            observations.subset(np.zeros(len(observations), bool)),
-            np.zeros(observations.num_images, bool),
-            {i: reason for i in range(observations.num_images)},
-            None,
-            float("nan"),
-            float("nan"),
-            (),
-            False,
-            reason,
-        )
-
-    refine_intrinsics = tuple(refine_intrinsics)
-
-    def refine(registered: int) -> tuple[str, ...]:
-        return refine_intrinsics if registered >= 3 else ()
-
     found, reason = _initial_pair(model, min_pair_points, max_initial_pairs, min_angle_deg, rng)
     if found is None:
-        return fail(reason)
-    i, j, pose, point_ids, points = found
-    model.register(i, Pose(np.eye(3), np.zeros(3)))
-    model.register(j, Pose(pose.rotation, pose.translation))
-    model.points[point_ids] = points
-    model.valid[point_ids] = True
-    # Only the initial pair's inliers vote at first: the other observations of its
-    # points in these two images are rejected.
-    pair_rows = np.isin(observations.image_idx, [i, j])
-    inlier_point = np.zeros(observations.num_points, bool)
-    inlier_point[point_ids] = True
-    model.inlier[pair_rows & ~inlier_point[observations.point_idx]] = False
-    history.append(f"initial pair ({i}, {j}): {len(point_ids)} points")
-    rms: list[tuple[float, float]] = []
+        return _failure(model, reason)
+    mapper = _Mapper(model, options, rng)
+    mapper.start(*found)
+    mapper.grow()
+    mapper.finish()
+    return mapper.result()
 
-    def adjust():
-        result = model.bundle(loss, refine(len(model.order)))
-        rms.append((float(result.initial_rms_px), float(result.final_rms_px)))
-        model.filter()
 
-    adjust()
-    last_size = 2
-    failed: set[int] = set()
-    while True:
+@dataclass(frozen=True)
+class _Options:
+    """The options of :func:`reconstruct` that the registration and adjustment rounds read."""
+
+    threshold_px: float
+    min_angle_deg: float
+    min_register_points: int
+    loss: str
+    refine_intrinsics: tuple[str, ...]
+    growth: float
+    progress: bool
+
+
+class _Mapper:
+    """The rounds of :func:`reconstruct` after the initial pair: register, triangulate, adjust."""
+
+    def __init__(self, model: _Model, options: _Options, rng: np.random.Generator):
+        self.model = model
+        self.options = options
+        self.rng = rng
+        self.history: list[str] = []
+        self.unregistered: dict[int, str] = {}
+        self.rms: list[tuple[float, float]] = []  # each bundle adjustment's start and end
+        self.pair: tuple[int, int] | None = None
+
+    def start(self, i: int, j: int, pose: Pose, point_ids: np.ndarray, points: np.ndarray):
+        """Register the initial pair (image ``i`` is the world frame) and adjust it."""
+        model, observations = self.model, self.model.obs
+        model.register(i, Pose(np.eye(3), np.zeros(3)))
+        model.register(j, Pose(pose.rotation, pose.translation))
+        model.points[point_ids] = points
+        model.valid[point_ids] = True
+        # Only the initial pair's inliers vote at first: the other observations of its
+        # points in these two images are rejected.
+        pair_rows = np.isin(observations.image_idx, [i, j])
+        inlier_point = np.zeros(observations.num_points, bool)
+        inlier_point[point_ids] = True
+        model.inlier[pair_rows & ~inlier_point[observations.point_idx]] = False
+        self.history.append(f"initial pair ({i}, {j}): {len(point_ids)} points")
+        self.pair = (i, j)
+        self.adjust()
+
+    def adjust(self) -> None:
+        """Bundle-adjust (intrinsics too once three images are registered), then filter."""
+        refine = self.options.refine_intrinsics if len(self.model.order) >= 3 else ()
+        result = self.model.bundle(self.options.loss, refine)
+        self.rms.append((float(result.initial_rms_px), float(result.final_rms_px)))
+        self.model.filter()
+
+    def grow(self) -> None:
+        """Register images one by one while one can be; adjust each time the model grew."""
+        last_size = 2
+        failed: set[int] = set()
+        while (chosen := self._next_image(failed)) is not None:
+            if not self._register(*chosen):
+                failed.add(chosen[0])
+                continue
+            failed.clear()  # new points may let a failed image register now
+            if len(self.model.order) >= self.options.growth * last_size:
+                self.adjust()
+                last_size = len(self.model.order)
+
+    def _next_image(self, failed: set[int]) -> tuple[int, np.ndarray] | None:
+        """The unregistered image (not in ``failed``) that sees the most triangulated
+        points, with the rows of those observations; None if none sees enough."""
+        model, observations = self.model, self.model.obs
         registered = np.zeros(observations.num_images, bool)
         registered[model.order] = True
         seen = model.valid[observations.point_idx] & model.inlier
@@ -502,56 +537,85 @@ def reconstruct(
         counts[registered] = -1
         counts[list(failed)] = -1
         image = int(np.argmax(counts)) if len(counts) else -1
-        if image < 0 or counts[image] < min_register_points:
-            break
-        rows = np.flatnonzero(seen & (observations.image_idx == image))
+        if image < 0 or counts[image] < self.options.min_register_points:
+            return None
+        return image, np.flatnonzero(seen & (observations.image_idx == image))
+
+    def _register(self, image: int, rows: np.ndarray) -> bool:
+        """Register ``image`` by P3P + RANSAC on the observations ``rows``, then triangulate
+        what it adds; False (and the reason kept) if PnP fails."""
+        model, observations, options = self.model, self.model.obs, self.options
         result = find_camera_pose(
             model.points[observations.point_idx[rows]],
             observations.pixels[rows],
-            cameras[image],
+            model.cameras[image],
             method="p3p_ransac",
-            threshold_px=threshold_px,
-            rng=rng,
+            threshold_px=options.threshold_px,
+            rng=self.rng,
         )
-        if not result.success or result.num_inliers < min_register_points:
-            failed.add(image)
+        if not result.success or result.num_inliers < options.min_register_points:
             why = result.reason if not result.success else f"{result.num_inliers} PnP inliers"
-            unregistered[image] = f"PnP failed: {why}"
-            continue
+            self.unregistered[image] = f"PnP failed: {why}"
+            return False
         model.register(image, result.cam_from_world)
         model.inlier[rows[~result.inlier_mask]] = False
-        unregistered.pop(image, None)
-        failed.clear()  # new points may let a failed image register now
-        added = model.triangulate_new(min_angle_deg)
+        self.unregistered.pop(image, None)
+        added = model.triangulate_new(options.min_angle_deg)
         line = f"registered image {image} ({result.num_inliers} inliers), {added} new points"
-        history.append(line)
-        if progress:
+        self.history.append(line)
+        if options.progress:
             print(line)
-        if len(model.order) >= growth * last_size:
-            adjust()
-            last_size = len(model.order)
-    # The end: what the last registrations added, once more after the points that the
-    # last filter dropped are triangulated again.
-    for _ in range(2):
-        model.triangulate_new(min_angle_deg)
-        adjust()
-    registered = np.zeros(observations.num_images, bool)
-    registered[model.order] = True
-    for image in np.flatnonzero(~registered):
-        unregistered.setdefault(int(image), f"sees fewer than {min_register_points} points")
-    final = model.used() & model.valid[observations.point_idx]
+        return True
+
+    def finish(self) -> None:
+        """What the last registrations added, once more after the points that the last
+        filter dropped are triangulated again."""
+        for _ in range(2):
+            self.model.triangulate_new(self.options.min_angle_deg)
+            self.adjust()
+
+    def result(self) -> ReconstructionResult:
+        model, observations = self.model, self.model.obs
+        registered = np.zeros(observations.num_images, bool)
+        registered[model.order] = True
+        for image in np.flatnonzero(~registered):
+            self.unregistered.setdefault(
+                int(image), f"sees fewer than {self.options.min_register_points} points"
+            )
+        final = model.used() & model.valid[observations.point_idx]
+        return ReconstructionResult(
+            cameras=tuple(
+                model.camera(k) if registered[k] else None for k in range(len(registered))
+            ),
+            points_world=model.points.copy(),
+            point_valid=model.valid.copy(),
+            observations=observations.subset(final),
+            registered=registered,
+            unregistered=dict(sorted(self.unregistered.items())),
+            initial_pair=self.pair,
+            initial_rms_px=self.rms[-1][0],
+            final_rms_px=self.rms[-1][1],
+            bundle_rms_px=tuple(self.rms),
+            success=True,
+            reason="",
+            history=tuple(self.history),
+        )
+
+
+def _failure(model: _Model, reason: str) -> ReconstructionResult:
+    """The result when no initial pair works: nothing registered, ``reason`` for every image."""
+    observations = model.obs
     return ReconstructionResult(
-        tuple(model.camera(k) if registered[k] else None for k in range(len(cameras))),
-        model.points.copy(),
-        model.valid.copy(),
-        observations.subset(final),
-        registered,
-        dict(sorted(unregistered.items())),
-        (i, j),
-        rms[-1][0],
-        rms[-1][1],
-        tuple(rms),
-        True,
-        "",
-        tuple(history),
+        cameras=tuple(None for _ in model.cameras),
+        points_world=model.points,
+        point_valid=model.valid,
+        observations=observations.subset(np.zeros(len(observations), bool)),
+        registered=np.zeros(observations.num_images, bool),
+        unregistered={i: reason for i in range(observations.num_images)},
+        initial_pair=None,
+        initial_rms_px=float("nan"),
+        final_rms_px=float("nan"),
+        bundle_rms_px=(),
+        success=False,
+        reason=reason,
     )

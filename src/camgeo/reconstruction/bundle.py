@@ -20,6 +20,12 @@ family without skew or tilt come from one compiled pass (C++,
 ``cpp/reconstruction/pinhole_reprojection.cpp``); other models
 (Kannala-Brandt, skew, tilt) use their ``project_with_jacobians``.
 
+Parts, as in COLMAP: what is refined, fixed and shared is a
+:class:`~camgeo.reconstruction.bundle_config.BundleAdjustmentConfig` (the
+keywords build one); the set-up (observations used, gauge, parameter blocks,
+residual groups) is :mod:`camgeo.reconstruction._bundle_problem`; the
+result and the covariances are here.
+
 Gauge. Reprojection errors do not change under a similarity of the whole
 scene (7 freedoms). With ``gauge="auto"`` and nothing that fixes it (no
 fixed camera, no fixed point), the first camera that

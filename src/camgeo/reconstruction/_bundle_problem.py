@@ -245,26 +245,36 @@ def _project_all(structures, models_params, rotations, translations, points, cam
 # The scene ----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Scene:
     """The caller's cameras, points and observations, as float64 arrays.
 
+    ``rotations`` (N, 3, 3) and ``translations`` (N, 3) are the cameras'
+    ``cam_from_world``, ``params`` each camera's model parameters (P_i,).
     ``structures`` groups the cameras by model structure (type and parameter
     names): ``(template model, camera indices)`` in order of first appearance.
     ``params_table`` (N, max P) holds each camera's parameters, zero-padded.
     """
 
-    cameras: list[Camera]
-    points_world: np.ndarray  # (P, 3)
-    image_idx: np.ndarray  # (M,)
-    point_idx: np.ndarray  # (M,)
-    pixels: np.ndarray  # (M, 2)
-    models: list
-    params: list[np.ndarray]  # per camera, (P_i,)
-    rotations: np.ndarray  # (N, 3, 3)
-    translations: np.ndarray  # (N, 3)
-    structures: list[tuple]
-    params_table: np.ndarray
+    def __init__(self, cameras: list[Camera], points_world: np.ndarray, observations):
+        self.cameras = cameras
+        self.points_world = points_world  # (P, 3)
+        self.image_idx = observations.image_idx
+        self.point_idx = observations.point_idx
+        self.pixels = observations.pixels
+        self.models = [camera.model for camera in cameras]
+        self.params = [np.asarray(model.params, dtype=np.float64) for model in self.models]
+        self.rotations = np.empty((len(cameras), 3, 3))
+        self.translations = np.empty((len(cameras), 3))
+        for i, camera in enumerate(cameras):
+            self.rotations[i] = np.asarray(camera.cam_from_world.rotation, dtype=np.float64)
+            self.translations[i] = np.asarray(camera.cam_from_world.translation, dtype=np.float64)
+        by_key: dict = {}
+        for i, model in enumerate(self.models):
+            by_key.setdefault(structure_key(model), []).append(i)
+        self.structures = [
+            (self.models[members[0]], np.asarray(members)) for members in by_key.values()
+        ]
+        self.params_table = params_table(self.params)
 
     @property
     def num_cameras(self) -> int:
@@ -306,29 +316,7 @@ def read_scene(cameras, points_world, observations) -> Scene:
             f"({num_points}); got {point_idx[k]} at position {k}"
         )
     check_observation_counts(observations, num_points=num_points, num_images=num_cameras)
-    models = [camera.model for camera in camera_list]
-    all_params = [np.asarray(model.params, dtype=np.float64) for model in models]
-    rotations = np.empty((num_cameras, 3, 3))
-    translations = np.empty((num_cameras, 3))
-    for i, camera in enumerate(camera_list):
-        rotations[i] = np.asarray(camera.cam_from_world.rotation, dtype=np.float64)
-        translations[i] = np.asarray(camera.cam_from_world.translation, dtype=np.float64)
-    by_key: dict = {}
-    for i, model in enumerate(models):
-        by_key.setdefault(structure_key(model), []).append(i)
-    return Scene(
-        cameras=camera_list,
-        points_world=points_world,
-        image_idx=image_idx,
-        point_idx=point_idx,
-        pixels=observations.pixels,
-        models=models,
-        params=all_params,
-        rotations=rotations,
-        translations=translations,
-        structures=[(models[members[0]], np.asarray(members)) for members in by_key.values()],
-        params_table=params_table(all_params),
-    )
+    return Scene(camera_list, points_world, observations)
 
 
 def params_table(all_params: list[np.ndarray]) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Inverse depth warping, forward and backward: camgeo's ``warp_inverse`` against Kornia's.
+"""Inverse depth warping, forward and backward: camgeo's ``warp_view_inverse`` against Kornia's.
 
 A batch of 4 x 3 x 480 x 640 float32 images is warped with a float32 depth
 map, a pinhole camera (shared intrinsics) and per-item relative poses from
@@ -23,7 +23,7 @@ from _harness import Row, median_time
 
 from camgeo import Pose
 from camgeo.camera import create_camera
-from camgeo.imaging import warp_inverse
+from camgeo.imaging import warp_view_inverse
 
 
 def _inputs(torch, quick: bool, dtype):
@@ -55,7 +55,7 @@ def bench_inverse_warp(quick: bool) -> list[Row]:
         kornia = None
     image, depth, twist, camera, size = _inputs(torch, quick, torch.float32)
     image64, depth64, twist64, camera64, _ = _inputs(torch, quick, torch.float64)
-    truth, valid = warp_inverse(image64, depth64, camera64, camera64, Pose.exp(twist64))
+    truth, valid = warp_view_inverse(image64, depth64, camera64, camera64, Pose.exp(twist64))
     mask = valid[:, None].expand_as(truth)
 
     def run(warp):
@@ -66,7 +66,9 @@ def bench_inverse_warp(quick: bool) -> list[Row]:
         return out.detach()
 
     def camgeo(exact):
-        return lambda: run(lambda i, d, p: warp_inverse(i, d, camera, camera, p, exact=exact)[0])
+        return lambda: run(
+            lambda i, d, p: warp_view_inverse(i, d, camera, camera, p, exact=exact)[0]
+        )
 
     def reference():
         K = camera.K.to(image.dtype)[None].expand(image.shape[0], 3, 3)
@@ -77,7 +79,10 @@ def bench_inverse_warp(quick: bool) -> list[Row]:
 
     rows = []
     ref_s, ref_error = float("nan"), float("nan")
-    for name, exact in (("warp_inverse (grid_sample)", False), ("warp_inverse (exact)", True)):
+    for name, exact in (
+        ("warp_view_inverse (grid_sample)", False),
+        ("warp_view_inverse (exact)", True),
+    ):
         functions = [camgeo(exact)] + ([reference] if kornia is not None else [])
         times = _paired_times(functions, quick=quick)
         if kornia is not None:

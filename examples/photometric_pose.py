@@ -4,7 +4,7 @@ Two views of a textured box scene are rendered with exact depth. Starting
 from the true relative pose ``src_from_dst`` perturbed by a few degrees and
 centimetres, the pose is refined by Adam on a twist ``delta``
 (``src_from_dst = Pose.exp(delta) @ initial``): view A is warped into view B
-with B's depth (``warp_inverse``, differentiable in torch) and compared with
+with B's depth (``warp_view_inverse``, differentiable in torch) and compared with
 B by the masked L1 / SSIM loss (``photometric_loss``). The pose error is
 printed as it falls; the PNG shows view B, A warped into B with the initial
 and the final pose, and the error of each.
@@ -19,7 +19,7 @@ import torch
 from _example import example_arguments
 
 from camgeo import Pose
-from camgeo.imaging import photometric_loss, warp_inverse
+from camgeo.imaging import photometric_loss, warp_view_inverse
 from camgeo.testing.render_scenes import make_rendered_scene
 from camgeo.viz import caption, save_image, side_by_side
 
@@ -48,7 +48,7 @@ def main() -> None:
     optimizer = torch.optim.Adam([delta], lr=0.003)
 
     def warp(pose):
-        return warp_inverse(image_a, depth_b, view_a.camera, view_b.camera, pose)
+        return warp_view_inverse(image_a, depth_b, view_a.camera, view_b.camera, pose)
 
     start = pose_error(initial, truth)
     print(f"step    0: rotation error {start[0]:.3f} deg, translation error {start[1]:.4f}")

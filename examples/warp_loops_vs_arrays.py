@@ -3,10 +3,10 @@
 A rendered view A of a textured box scene is warped into view B with B's
 exact depth, once by a loop over B's pixels (backproject with the pinhole
 intrinsics, move into A's frame, project, sample A bilinearly by hand) and
-once by ``warp_inverse``, which does every pixel at once with arrays. Both
+once by ``warp_view_inverse``, which does every pixel at once with arrays. Both
 are timed and their results compared (equal to rounding). The PNG puts side
 by side: view B, the inverse warp with nearest and with bilinear sampling,
-and the forward warp (``warp_forward``, z-buffered splatting), whose holes
+and the forward warp (``warp_view_forward``, z-buffered splatting), whose holes
 (magenta) the inverse warp does not have.
 
     python examples/warp_loops_vs_arrays.py [--quick] [--output DIR]
@@ -20,7 +20,7 @@ import time
 import numpy as np
 from _example import example_arguments
 
-from camgeo.imaging import warp_forward, warp_inverse
+from camgeo.imaging import warp_view_forward, warp_view_inverse
 from camgeo.testing.render_scenes import make_rendered_scene
 from camgeo.viz import caption, save_image, side_by_side
 
@@ -78,7 +78,7 @@ def main() -> None:
     )
     loop_s = time.perf_counter() - start
     start = time.perf_counter()
-    warped, valid = warp_inverse(
+    warped, valid = warp_view_inverse(
         image_a, view_b.depth, view_a.camera, view_b.camera, padding="mask"
     )
     array_s = time.perf_counter() - start
@@ -89,11 +89,11 @@ def main() -> None:
     )
     print(f"largest difference {difference:.2e}; same mask: {np.array_equal(valid, looped_valid)}")
     assert difference < 1e-9 and np.array_equal(valid, looped_valid)
-    nearest, _ = warp_inverse(
+    nearest, _ = warp_view_inverse(
         view_a.image, view_b.depth, view_a.camera, view_b.camera, interpolation="nearest"
     )
-    bilinear, _ = warp_inverse(view_a.image, view_b.depth, view_a.camera, view_b.camera)
-    forward, covered = warp_forward(view_a.image, view_a.depth, view_a.camera, view_b.camera)
+    bilinear, _ = warp_view_inverse(view_a.image, view_b.depth, view_a.camera, view_b.camera)
+    forward, covered = warp_view_forward(view_a.image, view_a.depth, view_a.camera, view_b.camera)
     forward = np.where(covered[..., None], forward[..., ::-1], HOLE)
     print(f"forward warp: {100 * (1 - covered[view_b.mask].mean()):.1f}% holes on B's surfaces")
     panels = [

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from camgeo.camera import Camera, create_camera
-from camgeo.imaging import warp_inverse
+from camgeo.imaging import warp_view_inverse
 from camgeo.lie import Pose
 
 torch = pytest.importorskip("torch")
@@ -39,7 +39,7 @@ def _inputs(seed=3, batch=2, height=24, width=32):
 @pytest.mark.parametrize("exact", [False, True])
 def test_warp_frame_depth_agrees(exact):
     image, depth, camera, src_from_dst = _inputs()
-    warped, valid = warp_inverse(image, depth, camera, camera, src_from_dst, exact=exact)
+    warped, valid = warp_view_inverse(image, depth, camera, camera, src_from_dst, exact=exact)
     reference = kornia.geometry.depth.warp_frame_depth(
         image, depth, src_from_dst.matrix(), camera.K
     )

@@ -7,7 +7,13 @@ photometric loss (``losses.py``). Not here: the transforms themselves
 (``camgeo.homogeneous``) and the camera models (``camgeo.camera``).
 """
 
-from camgeo.imaging.depth_warp import DEPTH_KINDS, warp_forward, warp_inverse
+from camgeo.imaging.depth_warp import (
+    DEPTH_KINDS,
+    warp_forward,
+    warp_inverse,
+    warp_view_forward,
+    warp_view_inverse,
+)
 from camgeo.imaging.losses import photometric_loss, ssim
 from camgeo.imaging.sampling import INTERPOLATIONS, PADDINGS, sample_image
 from camgeo.imaging.undistort import (
@@ -37,6 +43,8 @@ __all__ = [
     "undistortion_maps",
     "warp_image_forward",
     "warp_image_inverse",
-    "warp_forward",
-    "warp_inverse",
+    "warp_view_forward",
+    "warp_view_inverse",
+    "warp_forward",  # deprecated: warp_view_forward
+    "warp_inverse",  # deprecated: warp_view_inverse
 ]

@@ -23,7 +23,9 @@ source frame. NumPy images are ``(H, W)`` or ``(H, W, C)``, torch images
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -35,7 +37,7 @@ from camgeo.camera.models.pinhole import PinholeModel
 from camgeo.imaging import sampling as _s
 from camgeo.lie.se3 import Pose
 
-__all__ = ["warp_inverse", "warp_forward", "DEPTH_KINDS"]
+__all__ = ["warp_view_inverse", "warp_view_forward", "DEPTH_KINDS", "warp_inverse", "warp_forward"]
 
 #: What a depth map holds: ``"z"`` (along the optical axis) or ``"range"`` (along the ray).
 DEPTH_KINDS = ("z", "range")
@@ -230,10 +232,31 @@ def _layout_for(xp, image, batch):
     return _s.image_layout(xp, image)
 
 
+def _moved_pixels(xp, depth, camera_from, camera_to, pose, depth_kind, dtype, device):
+    """Every pixel of ``depth`` (batch + (H, W)) seen from ``camera_to``: both warps' geometry.
+
+    Backprojects each pixel centre of ``camera_from`` with its depth, moves the
+    point by ``pose`` (``to_from_from``) and projects it with ``camera_to``'s
+    model. Returns the moved points (..., H * W, 3), their pixels (..., H * W, 2)
+    and their validity (..., H * W): a depth, and in ``camera_to``'s field of view.
+    """
+    width, height = int(depth.shape[-1]), int(depth.shape[-2])
+    if depth.dtype != dtype:
+        depth = xp.astype(depth, dtype)
+    depth_flat = xp.reshape(depth, tuple(depth.shape[:-2]) + (width * height,))
+    points_from, valid = _points_from_depth(
+        xp, camera_from, depth_flat, depth_kind, width, height, dtype, device
+    )
+    points_to = _transform(xp, pose, points_from, dtype, device)
+    model_to = camera_to.model.with_params(_on(camera_to.model.params, xp, dtype, device))
+    pixels, in_view = _project(xp, model_to, points_to)
+    return points_to, pixels, valid & in_view
+
+
 # The inverse warp -------------------------------------------------------------------------
 
 
-def warp_inverse(
+def warp_view_inverse(
     image_src: Any,
     depth_dst: Any,
     camera_src: Camera,
@@ -343,7 +366,7 @@ def warp_inverse(
     >>> camera = create_camera(fx=10.0, image_size=(4, 3))
     >>> image = np.arange(12.0).reshape(3, 4)
     >>> src_from_dst = Pose(np.eye(3), [0.2, 0.0, 0.0])   # 1 px to the right at depth 2
-    >>> warped, valid = warp_inverse(image, np.full((3, 4), 2.0), camera, camera, src_from_dst)
+    >>> warped, valid = warp_view_inverse(image, np.full((3, 4), 2.0), camera, camera, src_from_dst)
     >>> warped
     array([[ 1.,  2.,  3.,  0.],
            [ 5.,  6.,  7.,  0.],
@@ -381,16 +404,9 @@ def warp_inverse(
         )
     batch = _batch(xp, image, depth, camera_src, camera_dst, pose)
     count = width * height
-    if depth.dtype != dtype:
-        depth = xp.astype(depth, dtype)
-    depth_flat = xp.reshape(depth, tuple(depth.shape[:-2]) + (count,))
-    points_dst, valid = _points_from_depth(
-        xp, camera_dst, depth_flat, depth_kind, width, height, dtype, device
+    _, pixels, valid = _moved_pixels(
+        xp, depth, camera_dst, camera_src, pose, depth_kind, dtype, device
     )
-    points_src = _transform(xp, pose, points_dst, dtype, device)
-    model_src = camera_src.model.with_params(_on(camera_src.model.params, xp, dtype, device))
-    pixels, in_view = _project(xp, model_src, points_src)
-    valid = valid & in_view
     pixels = xp.reshape(xp.broadcast_to(pixels, batch + (count, 2)), batch + (height, width, 2))
     valid = xp.reshape(xp.broadcast_to(valid, batch + (count,)), batch + (height, width))
     if not exact and _grid_sample_applies(image, pixels, interpolation, padding, fill):
@@ -456,20 +472,7 @@ def _grid_sample(image, pixels, valid, batch, padding, fill):
 # The forward warp -------------------------------------------------------------------------
 
 
-def _scatter_min(xp, size: int, index, values, initial):
-    """``out[j] = min(initial, min of values[i] with index[i] == j)``, shape (size,)."""
-    if xp is _backend.numpy_xp:
-        out = np.full(size, initial, dtype=values.dtype)
-        np.minimum.at(out, index, values)
-        return out
-    # torch is optional (camgeo[torch]); a tensor argument means it is installed
-    import torch
-
-    out = torch.full((size,), initial, dtype=values.dtype, device=values.device)
-    return out.scatter_reduce(0, index, values, reduce="amin", include_self=True)
-
-
-def warp_forward(
+def warp_view_forward(
     image_src: Any,
     depth_src: Any,
     camera_src: Camera,
@@ -487,7 +490,7 @@ def warp_forward(
     point nearest to the destination camera wins (a z-buffer on the distance
     from its centre); of equally near ones, the first in raster order.
     Destination pixels that no source pixel reaches are holes, which the
-    inverse warp (:func:`warp_inverse`) does not have.
+    inverse warp (:func:`warp_view_inverse`) does not have.
 
     Parameters
     ----------
@@ -519,7 +522,7 @@ def warp_forward(
     Raises
     ------
     ValueError, TypeError
-        As for :func:`warp_inverse`; also if ``image_src`` and ``depth_src``
+        As for :func:`warp_view_inverse`; also if ``image_src`` and ``depth_src``
         differ in size.
 
     Notes
@@ -537,7 +540,7 @@ def warp_forward(
     >>> camera = create_camera(fx=10.0, image_size=(4, 3))
     >>> image = np.arange(12.0).reshape(3, 4)
     >>> dst_from_src = Pose(np.eye(3), [0.2, 0.0, 0.0])   # 1 px to the right at depth 2
-    >>> warped, valid = warp_forward(image, np.full((3, 4), 2.0), camera, camera, dst_from_src)
+    >>> warped, valid = warp_view_forward(image, np.full((3, 4), 2.0), camera, camera, dst_from_src)
     >>> warped
     array([[ 0.,  0.,  1.,  2.],
            [ 0.,  4.,  5.,  6.],
@@ -566,20 +569,14 @@ def warp_forward(
     width_dst, height_dst = camera_dst.image_size or (width, height)
     batch = _batch(xp, image, depth, camera_src, camera_dst, pose)
     count, count_dst = width * height, width_dst * height_dst
-    if depth.dtype != dtype:
-        depth = xp.astype(depth, dtype)
-    depth_flat = xp.reshape(depth, tuple(depth.shape[:-2]) + (count,))
-    points_src, valid = _points_from_depth(
-        xp, camera_src, depth_flat, depth_kind, width, height, dtype, device
+    points_dst, pixels, valid = _moved_pixels(
+        xp, depth, camera_src, camera_dst, pose, depth_kind, dtype, device
     )
-    points_dst = _transform(xp, pose, points_src, dtype, device)
-    model_dst = camera_dst.model.with_params(_on(camera_dst.model.params, xp, dtype, device))
-    pixels, in_view = _project(xp, model_dst, points_dst)
     distance = xp.linalg.vector_norm(points_dst, axis=-1)
     n_batch = math.prod(batch)
     flat = (n_batch * count,)
     pixels = xp.reshape(xp.broadcast_to(pixels, batch + (count, 2)), flat + (2,))
-    valid = xp.reshape(xp.broadcast_to(valid & in_view, batch + (count,)), flat)
+    valid = xp.reshape(xp.broadcast_to(valid, batch + (count,)), flat)
     distance = xp.reshape(xp.broadcast_to(distance, batch + (count,)), flat)
     # Round half up, as Camera.in_image does: the image covers [-0.5, W - 0.5).
     margin = _s._CLIP_MARGIN
@@ -593,26 +590,13 @@ def warp_forward(
     target = target_base + xp.clip(row, 0, height_dst - 1) * width_dst
     target = target + xp.clip(col, 0, width_dst - 1)
     target = xp.where(inside, target, xp.full_like(target, size))  # a dump slot past the end
-    infinity = float("inf")
-    key = xp.where(inside, distance, xp.full_like(distance, infinity))
-    if _backend.is_torch(key):
-        key = key.detach()
-    nearest = _scatter_min(xp, size + 1, target, key, infinity)
-    order = _s.arange(xp, n_batch * count, xp.int64, device)
-    nobody = n_batch * count
-    contender = inside & (key == xp.take(nearest, target, axis=0))
-    contender = xp.where(contender, order, xp.full_like(order, nobody))
-    winner = _scatter_min(xp, size + 1, target, contender, nobody)[:size]
-    covered = winner < nobody
     layout = _layout_for(xp, image, batch)
     pixel = xp.reshape(_s.arange(xp, count, xp.int64, device), (1, -1))
     source_rows = xp.reshape(_s.batch_base(layout, batch) + pixel, (-1,))
-    rows = xp.take(source_rows, xp.where(covered, winner, xp.zeros_like(winner)), axis=0)
-    values = _s.gather_rows(layout, xp.reshape(rows, (1, -1)), None)[0]
-    fill_value = xp.asarray(
-        _s.fill_as_image_value(layout, fill), dtype=values.dtype, **_s.device_kw(layout)
+    fill_value = _s.fill_as_image_value(layout, fill)
+    values, covered = _s.splat_nearest(
+        layout, source_rows, target, distance, inside, size, fill_value
     )
-    values = xp.where(covered[:, None], values, fill_value)
     if values.dtype != layout.dtype:
         values = xp.astype(values, layout.dtype)
     valid = xp.reshape(covered, batch + (height_dst, width_dst))
@@ -621,3 +605,29 @@ def warp_forward(
         return xp.moveaxis(values, -1, -3), valid
     shape = batch + (height_dst, width_dst) + (() if layout.gray else (layout.channels,))
     return xp.reshape(values, shape), valid
+
+
+# The names before ``warp_view_*`` (deprecated) --------------------------------------------
+
+
+def _deprecated_alias(function, old_name: str):
+    """``function`` under ``old_name``, warning that the name is deprecated on every call."""
+    new_name = function.__name__
+
+    @functools.wraps(function)
+    def alias(*args, **kwargs):
+        warnings.warn(
+            f"camgeo.imaging.{old_name} is deprecated and will be removed in the next "
+            f"release; use camgeo.imaging.{new_name}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return function(*args, **kwargs)
+
+    alias.__name__ = alias.__qualname__ = old_name
+    alias.__doc__ = f"Deprecated name of :func:`{new_name}` (removed in the next release)."
+    return alias
+
+
+warp_inverse = _deprecated_alias(warp_view_inverse, "warp_inverse")
+warp_forward = _deprecated_alias(warp_view_forward, "warp_forward")

@@ -323,6 +323,48 @@ def batch_base(layout: _Layout, batch: tuple[int, ...]):
     return xp.reshape(index, (-1, 1)) * (layout.height * layout.width)
 
 
+def scatter_min(xp, size: int, index, values, initial):
+    """``out[j] = min(initial, min of values[i] with index[i] == j)``, shape (size,)."""
+    if xp is _backend.numpy_xp:
+        out = np.full(size, initial, dtype=values.dtype)
+        np.minimum.at(out, index, values)
+        return out
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
+    import torch
+
+    out = torch.full((size,), initial, dtype=values.dtype, device=values.device)
+    return out.scatter_reduce(0, index, values, reduce="amin", include_self=True)
+
+
+def splat_nearest(layout: _Layout, source_rows, target, key, inside, size: int, fill_value):
+    """The forward warps' z-buffer: each destination slot takes its source with the least key.
+
+    ``target`` (M,) is each source's slot in ``[0, size)`` (``size`` itself where
+    it lands nowhere), ``key`` (M,) what ranks the sources landing on one slot
+    (of equal keys, the first in order wins), ``inside`` (M,) which sources
+    land at all, ``source_rows`` (M,) their rows in ``layout.flat``. Two
+    scatter-minimum passes, the key then the order, leave no ties, so the
+    result is deterministic. Returns the values (size, C) in the image's
+    dtype, ``fill_value`` where nothing landed, and that coverage (size,).
+    """
+    xp = layout.xp
+    if layout.is_torch:
+        key = key.detach()  # the z-buffer is a choice, not differentiable
+    infinity = float("inf")
+    key = xp.where(inside, key, xp.full_like(key, infinity))
+    nearest = scatter_min(xp, size + 1, target, key, infinity)
+    nobody = int(key.shape[0])
+    order = arange(xp, nobody, xp.int64, layout.device)
+    contender = inside & (key == xp.take(nearest, target, axis=0))
+    contender = xp.where(contender, order, xp.full_like(order, nobody))
+    winner = scatter_min(xp, size + 1, target, contender, nobody)[:size]
+    covered = winner < nobody
+    rows = xp.take(source_rows, xp.where(covered, winner, xp.zeros_like(winner)), axis=0)
+    values = gather_rows(layout, xp.reshape(rows, (1, -1)), None)[0]
+    fill_array = xp.asarray(fill_value, dtype=values.dtype, **device_kw(layout))
+    return xp.where(covered[:, None], values, fill_array), covered
+
+
 # Kernels (array API: the reference, and the torch path) -------------------------------------
 
 
@@ -712,21 +754,16 @@ def sample_image(
         pixels, xp, device=layout.device, check_finite=check_finite and not use_remap
     )
     sample_shape = tuple(int(n) for n in pixels.shape[:-1])
+    options = {
+        "interpolation": interpolation,
+        "padding": padding,
+        "fill": fill,
+        "output_kind": output_kind,
+    }
     if use_remap:
-        values, valid = sample_remap(
-            layout,
-            image,
-            pixels,
-            interpolation=interpolation,
-            padding=padding,
-            fill=fill,
-            output_kind=output_kind,
-            check_finite=check_finite,
+        return remap_result(
+            layout, image, pixels, sample_shape, check_finite=check_finite, **options
         )
-        values = values.reshape(sample_shape if layout.gray else sample_shape + (layout.channels,))
-        if padding == "mask":
-            return values, valid.reshape(sample_shape)
-        return values
     if layout.is_torch:
         k = len(layout.batch)
         if len(sample_shape) < k:
@@ -739,19 +776,22 @@ def sample_image(
         sample_shape = sample_shape[k:]
     else:
         batch = ()
-    values, valid = sample_batched(
-        layout,
-        pixels,
-        batch,
-        sample_shape,
-        interpolation=interpolation,
-        padding=padding,
-        fill=fill,
-        output_kind=output_kind,
-    )
-    if padding == "mask":
-        return values, valid
-    return values
+    return masked_result(*sample_batched(layout, pixels, batch, sample_shape, **options), padding)
+
+
+def masked_result(values, valid, padding):
+    """The public samplers' and warps' result: ``(values, valid)`` for ``"mask"``, else values."""
+    return (values, valid) if padding == "mask" else values
+
+
+def remap_result(layout, image, pixels, sample_shape, **options):
+    """:func:`sample_remap` of ``pixels`` (sample_shape + (2,)), returned as the public
+    functions return it: values sample_shape (+ (C,)), and valid sample_shape for ``"mask"``."""
+    values, valid = sample_remap(layout, image, pixels, **options)
+    values = values.reshape(sample_shape if layout.gray else sample_shape + (layout.channels,))
+    if options["padding"] != "mask":
+        return values  # valid may be None: only the mask padding computes it
+    return values, valid.reshape(sample_shape)
 
 
 def sample_batched(

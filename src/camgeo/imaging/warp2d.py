@@ -133,6 +133,18 @@ def _batches(layout, matrix):
     return batch_t
 
 
+def _prepare(image, dst_from_src, output_size, fill, output_dtype, check_finite):
+    """The checks both warps share: (fill, output kind, output size, xp, image, layout,
+    the transform, the broadcast batch)."""
+    fill = _s.check_fill(fill)
+    output_kind = _s.check_output_dtype(output_dtype)
+    size = _check_output_size(output_size)
+    xp, image = _s.check_image(image)
+    layout = _s.image_layout(xp, image)
+    matrix = _check_transform(dst_from_src, layout, check_finite=check_finite)
+    return fill, output_kind, size, xp, image, layout, matrix, _batches(layout, matrix)
+
+
 def warp_image_inverse(
     image,
     dst_from_src,
@@ -220,13 +232,9 @@ def warp_image_inverse(
            [ 0,  8,  9, 10]], dtype=uint8)
     """
     _s.check_options(interpolation, padding)
-    fill = _s.check_fill(fill)
-    output_kind = _s.check_output_dtype(output_dtype)
-    width_out, height_out = _check_output_size(output_size)
-    xp, image = _s.check_image(image)
-    layout = _s.image_layout(xp, image)
-    matrix = _check_transform(dst_from_src, layout, check_finite=check_finite)
-    batch = _batches(layout, matrix)
+    fill, output_kind, (width_out, height_out), xp, image, layout, matrix, batch = _prepare(
+        image, dst_from_src, output_size, fill, output_dtype, check_finite
+    )
     src_from_dst = xp.linalg.inv(matrix)
     fast = not exact and _s.remap_applies(layout, output_kind)
     if fast and padding != "mask" and max(width_out, height_out) <= _s._REMAP_MAX_SIDE:
@@ -245,46 +253,29 @@ def warp_image_inverse(
     x, y, mapped = _map_grid(xp, src_from_dst, width_out, height_out, layout.device)
     pixels = xp.stack([x, y], axis=-1)  # transform batch + (height, width, 2)
     sample_shape = (height_out, width_out)
+    options = {
+        "interpolation": interpolation,
+        "padding": padding,
+        "fill": fill,
+        "output_kind": output_kind,
+        "valid_in": mapped,
+    }
     if fast:
-        values, valid = _s.sample_remap(
-            layout,
-            image,
-            pixels,
-            interpolation=interpolation,
-            padding=padding,
-            fill=fill,
-            output_kind=output_kind,
-            check_finite=False,
-            valid_in=mapped,
-            guard=True,
-        )
         full = batch + sample_shape
-        values = values.reshape(full if layout.gray else full + (layout.channels,))
-        if padding == "mask":
-            return values, valid.reshape(full)
-        return values
+        return _s.remap_result(
+            layout, image, pixels, full, check_finite=False, guard=True, **options
+        )
     if layout.is_torch:
         # Leading 1s so that pixels carry exactly the broadcast batch axes.
         lead = (1,) * (len(batch) - (pixels.ndim - 3))
         pixels = xp.reshape(pixels, lead + tuple(pixels.shape))
-        mapped = xp.reshape(mapped, lead + tuple(mapped.shape))
+        options["valid_in"] = xp.reshape(mapped, lead + tuple(mapped.shape))
         image_lead = (1,) * (len(batch) - len(layout.batch))
         if image_lead:
             layout = _s.image_layout(xp, xp.reshape(image, image_lead + tuple(image.shape)))
-    values, valid = _s.sample_batched(
-        layout,
-        pixels,
-        batch,
-        sample_shape,
-        interpolation=interpolation,
-        padding=padding,
-        fill=fill,
-        output_kind=output_kind,
-        valid_in=mapped,
+    return _s.masked_result(
+        *_s.sample_batched(layout, pixels, batch, sample_shape, **options), padding
     )
-    if padding == "mask":
-        return values, valid
-    return values
 
 
 def _finite_over_the_grid(src_from_dst, width, height) -> bool:
@@ -367,19 +358,6 @@ def _scatter_add(xp, size, index, values):
 
     out = torch.zeros((size,) + tuple(values.shape[1:]), dtype=values.dtype, device=values.device)
     return out.index_add(0, index, values)  # out of place: differentiable in values
-
-
-def _scatter_min(xp, size, index, values, initial):
-    """``out[j] = min(initial, min over i with index[i] == j of values[i])``."""
-    if xp is _backend.numpy_xp:
-        out = np.full(size, initial, dtype=values.dtype)
-        np.minimum.at(out, index, values)
-        return out
-    # torch is optional (camgeo[torch]); a tensor argument means it is installed
-    import torch
-
-    out = torch.full((size,), initial, dtype=values.dtype, device=values.device)
-    return out.scatter_reduce(0, index, values, reduce="amin", include_self=True)
 
 
 def warp_image_forward(
@@ -465,13 +443,9 @@ def warp_image_forward(
     12
     """
     check_choice("interpolation", interpolation, _s.INTERPOLATIONS)
-    fill = _s.check_fill(fill)
-    output_kind = _s.check_output_dtype(output_dtype)
-    width_out, height_out = _check_output_size(output_size)
-    xp, image = _s.check_image(image)
-    layout = _s.image_layout(xp, image)
-    matrix = _check_transform(dst_from_src, layout, check_finite=check_finite)
-    batch = _batches(layout, matrix)
+    fill, output_kind, (width_out, height_out), xp, image, layout, matrix, batch = _prepare(
+        image, dst_from_src, output_size, fill, output_dtype, check_finite
+    )
     device = layout.device
     height, width = layout.height, layout.width
     source_count, target_count = height * width, height_out * width_out
@@ -508,19 +482,7 @@ def warp_image_forward(
         rx, ry = xp.round(xc), xp.round(yc)
         index, inside = target(xp.astype(rx, xp.int64), xp.astype(ry, xp.int64))
         distance = (xc - rx) ** 2 + (yc - ry) ** 2
-        infinity = float("inf")
-        distance = xp.where(inside, distance, xp.full_like(distance, infinity))
-        best = _scatter_min(xp, size + 1, index, distance, infinity)
-        order = _s.arange(xp, n_batch * source_count, xp.int64, device)
-        nobody = n_batch * source_count
-        closest = inside & (distance == xp.take(best, index, axis=0))
-        contender = xp.where(closest, order, xp.full_like(order, nobody))
-        winner = _scatter_min(xp, size + 1, index, contender, nobody)[:size]
-        covered = winner < nobody
-        rows = xp.take(source_rows, xp.where(covered, winner, xp.zeros_like(winner)), axis=0)
-        values = _s.gather_rows(layout, xp.reshape(rows, (1, -1)), None)[0]
-        fill_array = xp.asarray(fill_value, dtype=values.dtype, **_s.device_kw(layout))
-        values = xp.where(covered[:, None], values, fill_array)
+        values, _ = _s.splat_nearest(layout, source_rows, index, distance, inside, size, fill_value)
         target_dtype = layout.dtype if output_kind is None else getattr(xp, output_kind)
         if values.dtype != target_dtype:
             values = xp.astype(values, target_dtype)

@@ -196,9 +196,15 @@ def _compute_dtype(xp, depth, image):
     return depth.dtype if depth.dtype in (xp.float32,) else xp.float64
 
 
-def _prepare(image, depth, camera_src, camera_dst, pose, depth_kind, names):
-    """Shared validation: (xp, image, depth, pose, sizes, dtype, device)."""
-    image_name, depth_name, pose_name = names
+def _prepare(image, depth, camera_src, camera_dst, pose, depth_kind, depth_of: str):
+    """Shared validation: (xp, image, depth, pose, dtype, device, (width, height), image size).
+
+    ``depth_of`` is the view the depth belongs to: ``"dst"`` for the inverse
+    warp (the pose is ``src_from_dst``), ``"src"`` for the forward warp
+    (``dst_from_src``). The sizes are the depth's and the image's ``(width, height)``.
+    """
+    image_name, depth_name = "image_src", f"depth_{depth_of}"
+    pose_name = "src_from_dst" if depth_of == "dst" else "dst_from_src"
     xp, image = _s.check_image(image, image_name)
     depth = _check_depth(depth, xp, image, depth_name)
     check_choice("depth_kind", depth_kind, DEPTH_KINDS)
@@ -208,7 +214,9 @@ def _prepare(image, depth, camera_src, camera_dst, pose, depth_kind, names):
     device = getattr(image, "device", None)
     if _backend.is_torch(depth) and depth.device != device:
         raise ValueError(f"{depth_name} is on {depth.device} but {image_name} is on {device}")
-    return xp, image, depth, pose, _compute_dtype(xp, depth, image), device
+    size = (int(depth.shape[-1]), int(depth.shape[-2]))
+    dtype = _compute_dtype(xp, depth, image)
+    return xp, image, depth, pose, dtype, device, size, _image_size(xp, image)
 
 
 def _batch(xp, image, depth, camera_src, camera_dst, pose):
@@ -376,17 +384,9 @@ def warp_view_inverse(
     """
     _s.check_options(interpolation, padding)
     fill = _s.check_fill(fill)
-    xp, image, depth, pose, dtype, device = _prepare(
-        image_src,
-        depth_dst,
-        camera_src,
-        camera_dst,
-        src_from_dst,
-        depth_kind,
-        ("image_src", "depth_dst", "src_from_dst"),
+    xp, image, depth, pose, dtype, device, (width, height), src_size = _prepare(
+        image_src, depth_dst, camera_src, camera_dst, src_from_dst, depth_kind, "dst"
     )
-    width, height = int(depth.shape[-1]), int(depth.shape[-2])
-    src_size = _image_size(xp, image)
     _check_size("image_src", src_size, camera_src, "camera_src")
     _check_size("depth_dst", (width, height), camera_dst, "camera_dst")
     if (
@@ -535,31 +535,22 @@ def warp_view_forward(
 
     Examples
     --------
+    A shift of 0.2 moves a pixel 1 px at depth 2 and 2 px at depth 1, so the
+    near pixel (11) and the one after it (12) land on the same destination
+    pixel, and the near one wins; the pixels they left are holes:
+
     >>> import numpy as np
     >>> from camgeo.camera import create_camera
-    >>> camera = create_camera(fx=10.0, image_size=(4, 3))
-    >>> image = np.arange(12.0).reshape(3, 4)
-    >>> dst_from_src = Pose(np.eye(3), [0.2, 0.0, 0.0])   # 1 px to the right at depth 2
-    >>> warped, valid = warp_view_forward(image, np.full((3, 4), 2.0), camera, camera, dst_from_src)
-    >>> warped
-    array([[ 0.,  0.,  1.,  2.],
-           [ 0.,  4.,  5.,  6.],
-           [ 0.,  8.,  9., 10.]])
-    >>> valid.all(axis=0)
-    array([False,  True,  True,  True])
+    >>> row = create_camera(fx=10.0, image_size=(4, 1))
+    >>> depth = np.array([[2.0, 1.0, 2.0, 2.0]])
+    >>> shift = Pose(np.eye(3), [0.2, 0.0, 0.0])
+    >>> warp_view_forward(np.array([[10.0, 11.0, 12.0, 13.0]]), depth, row, row, shift)
+    (array([[ 0., 10.,  0., 11.]]), array([[False,  True, False,  True]]))
     """
     fill = _s.check_fill(fill)
-    xp, image, depth, pose, dtype, device = _prepare(
-        image_src,
-        depth_src,
-        camera_src,
-        camera_dst,
-        dst_from_src,
-        depth_kind,
-        ("image_src", "depth_src", "dst_from_src"),
+    xp, image, depth, pose, dtype, device, (width, height), src_size = _prepare(
+        image_src, depth_src, camera_src, camera_dst, dst_from_src, depth_kind, "src"
     )
-    width, height = int(depth.shape[-1]), int(depth.shape[-2])
-    src_size = _image_size(xp, image)
     if src_size != (width, height):
         raise ValueError(
             f"image_src has size {src_size} but depth_src has size {(width, height)} "

@@ -502,6 +502,22 @@ def _cv2():
     return cv2
 
 
+def opencv_source(layout: _Layout, image, interpolation, padding, fill, output_kind):
+    """What every cv2 fast path passes OpenCV: (source, interpolation flag, border mode, fill).
+
+    The source is contiguous, float32 where ``output_kind`` asks for a float
+    output, and 2D for one channel; the fill is the image's value of ``fill``.
+    """
+    cv2 = _cv2()
+    src = image if output_kind is None or image.dtype == np.float32 else image.astype(np.float32)
+    if src.ndim == 3 and src.shape[2] == 1:
+        src = src[:, :, 0]
+    src = np.ascontiguousarray(src)
+    flag = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
+    border = cv2.BORDER_CONSTANT if padding == "constant" else cv2.BORDER_REPLICATE
+    return src, flag, border, fill_as_image_value(layout, fill)
+
+
 def _remap_needs_range_guard() -> bool:
     return int(_cv2().__version__.split(".")[0]) < 5
 
@@ -574,12 +590,9 @@ def sample_remap(
     NaN and infinite pixels; ``guard`` (implied by ``check_finite`` and by
     OpenCV 4) clips coordinates beyond the fixed-point range first.
     """
-    cv2 = _cv2()
-    fill_value = fill_as_image_value(layout, fill)
-    src = image if output_kind is None or image.dtype == np.float32 else image.astype(np.float32)
-    if src.ndim == 3 and src.shape[2] == 1:
-        src = src[:, :, 0]
-    src = np.ascontiguousarray(src)
+    src, flag, border, fill_value = opencv_source(
+        layout, image, interpolation, padding, fill, output_kind
+    )
     with np.errstate(over="ignore"):  # float64 beyond float32's range: clipped below
         map32 = np.ascontiguousarray(pixels, dtype=np.float32)
     guard = guard or check_finite or _remap_needs_range_guard()
@@ -590,8 +603,6 @@ def sample_remap(
         # Finite float64 beyond float32's range became infinite: clip those first.
         bound = max(layout.height, layout.width) + _CLIP_MARGIN
         map32 = np.clip(pixels, -_CLIP_MARGIN, bound).astype(np.float32)
-    flag = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
-    border = cv2.BORDER_CONSTANT if padding == "constant" else cv2.BORDER_REPLICATE
     values = _remap_any(src, map32, flag, border, (fill_value,) * 4, layout.channels)
     valid = None
     if padding == "mask" or valid_in is not None:

@@ -606,13 +606,9 @@ def _apply_remap(layout, image, maps, interpolation, padding, fill, output_kind)
     # OpenCV loads on first use: it costs about 50 ms to import
     import cv2
 
-    fill_value = _s.fill_as_image_value(layout, fill)
-    src = image if output_kind is None or image.dtype == np.float32 else image.astype(np.float32)
-    if src.ndim == 3 and src.shape[2] == 1:
-        src = src[:, :, 0]
-    src = np.ascontiguousarray(src)
-    flag = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
-    border = cv2.BORDER_CONSTANT if padding == "constant" else cv2.BORDER_REPLICATE
+    src, flag, border, fill_value = _s.opencv_source(
+        layout, image, interpolation, padding, fill, output_kind
+    )
     values = cv2.remap(
         src, maps.map_x, maps.map_y, flag, borderMode=border, borderValue=(fill_value,) * 4
     )

@@ -323,14 +323,10 @@ def _warp_opencv(layout, image, src_from_dst, size, interpolation, padding, fill
     matrices = matrices.reshape(-1, 3, 3)
     if not all(_finite_over_the_grid(m, *size) for m in matrices):
         return None
-    fill_value = _s.fill_as_image_value(layout, fill)
-    src = image if output_kind is None or image.dtype == np.float32 else image.astype(np.float32)
-    if src.ndim == 3 and src.shape[2] == 1:
-        src = src[:, :, 0]
-    src = np.ascontiguousarray(src)
-    flags = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
+    src, flags, border, fill_value = _s.opencv_source(
+        layout, image, interpolation, padding, fill, output_kind
+    )
     flags |= cv2.WARP_INVERSE_MAP
-    border = cv2.BORDER_CONSTANT if padding == "constant" else cv2.BORDER_REPLICATE
     results = []
     for m in matrices:
         kwargs = {"flags": flags, "borderMode": border, "borderValue": (fill_value,) * 4}

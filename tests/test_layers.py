@@ -193,7 +193,7 @@ LOADED = (
 )
 def test_a_low_layer_loads_only_what_it_needs(module, allowed):
     loaded = set(run_python(LOADED.format(module=module)).split())
-    allowed = allowed | {"camgeo", "camgeo._backend"}
+    allowed = allowed | {"camgeo", "camgeo._backend", "camgeo._lazy"}
     assert loaded <= allowed, f"import {module} also loads {sorted(loaded - allowed)}"
 
 

@@ -12,7 +12,7 @@ adjustment, the incremental driver), ``camgeo.testing`` (synthetic scenes),
 ``camgeo.io``, ``camgeo.viz``.
 """
 
-import importlib
+from camgeo._lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
@@ -67,14 +67,5 @@ _LAZY = {
     "undistort_pixels": "camgeo.camera",
 }
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'camgeo' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes("camgeo", _LAZY, globals())
+del lazy_attributes

@@ -580,7 +580,13 @@ def _is_integer_array(value) -> bool:
     return isinstance(value, np.ndarray) and value.dtype.kind in "iu"
 
 
-def _check_faces(faces, num_vertices: int):
+def check_faces(faces, num_vertices: int):
+    """Triangle indices (F, 3) of an integer dtype, each in ``[0, num_vertices)``.
+
+    Returns ``faces`` (a NumPy array or torch tensor, as given); ``F = 0`` is
+    accepted. TypeError for another dtype, ValueError for another shape or an
+    index out of range. ``camgeo.render`` checks its meshes' faces with it.
+    """
     if not (_backend.is_torch(faces) or isinstance(faces, np.ndarray)):
         faces = np.asarray(faces)
     if not _is_integer_array(faces):
@@ -679,7 +685,7 @@ def convert_mesh(
     if normals is not None:
         args["normals"] = (normals, "(..., M, 3)")
     xp, arrays, sizes = as_float_arrays(args, check_finite=check_finite)
-    faces = _check_faces(faces, sizes["V"])
+    faces = check_faces(faces, sizes["V"])
     vertices_dst = _apply_basis_change(xp, matrix, arrays[0])
     if src_c.handedness != dst_c.handedness:
         faces_xp = array_api_compat.array_namespace(faces)

@@ -36,6 +36,26 @@ from camgeo._validation import check_finite as _refuse_non_finite
 __all__ = ["CameraModel"]
 
 
+def intrinsics_from_K(K, skew: bool | None):
+    """``(fx, fy, cx, cy, skew)`` of an intrinsic matrix ``K`` (..., 3, 3), each (...,).
+
+    ``K`` must be ``[[fx, skew, cx], [0, fy, cy], [0, 0, 1]]``. ``skew``: None
+    gives a skew only where ``K[0, 1]`` is not zero somewhere, True or False
+    decide (False refuses a non-zero ``K[0, 1]``); the returned skew is None
+    for a model without one. Raises ValueError for any other ``K``.
+    """
+    _, (K,), _ = as_float_arrays({"K": (K, "(..., 3, 3)")})
+    values = np.asarray(_backend.to_numpy(K))
+    if np.any(values[..., 1, 0] != 0) or np.any(values[..., 2, :] != np.array([0, 0, 1.0])):
+        raise ValueError("K must have the form [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]")
+    nonzero = bool(np.any(values[..., 0, 1] != 0))
+    if skew is False and nonzero:
+        raise ValueError("K has a non-zero K[0, 1] but skew=False")
+    has_skew = nonzero if skew is None else skew
+    skew_value = K[..., 0, 1] if has_skew else None
+    return K[..., 0, 0], K[..., 1, 1], K[..., 0, 2], K[..., 1, 2], skew_value
+
+
 class CameraModel:
     """Intrinsics of a central camera, as a flat parameter vector with names.
 

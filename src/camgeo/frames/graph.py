@@ -205,12 +205,13 @@ class FrameGraph:
         --------
         >>> import numpy as np
         >>> from camgeo import Pose
+        >>> forward = lambda z: Pose(np.eye(3), [0.0, 0.0, z])
         >>> graph = FrameGraph()
-        >>> graph.add("world", "robot", Pose(np.eye(3), [1.0, 0.0, 0.0]))
-        >>> graph.add("robot", "cam", Pose(np.eye(3), [0.0, 0.0, 0.5]))
+        >>> graph.add("world", "robot", forward(1.0))
+        >>> graph.add("robot", "cam", forward(0.5))
         >>> graph.check_consistency()
         ()
-        >>> graph.add("world", "cam", Pose(np.eye(3), [1.0, 0.0, 0.6]))  # 0.1 off
+        >>> graph.add("world", "cam", forward(1.6))  # 0.1 off
         >>> graph.check_consistency()
         (FrameLoop(cam -> world -> robot -> cam: rotation error 0 rad, translation error 0.1),)
         """

@@ -7,8 +7,7 @@ Only ``atomic`` is imported eagerly; the formats (``calibration_files``, ``bal``
 does not pull in ``camgeo.camera``, ``camgeo.lie`` or ``camgeo.reconstruction``.
 """
 
-import importlib
-
+from camgeo._lazy import lazy_attributes
 from camgeo.io.atomic import atomic_write, write_bytes_atomic, write_text_atomic
 
 # Name -> module, imported on first access (PEP 562): the formats sit above the cameras
@@ -24,18 +23,8 @@ _LAZY = {
     "read_colmap_model": "camgeo.io.colmap_model",
     "write_colmap_model": "camgeo.io.colmap_model",
 }
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value  # later look-ups skip this function
-        return value
-    raise AttributeError(f"module 'camgeo.io' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes("camgeo.io", _LAZY, globals())
+del lazy_attributes
 
 
 __all__ = [

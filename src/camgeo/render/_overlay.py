@@ -54,8 +54,8 @@ def overlay(image: Any, rendering: Rendering, *, alpha: Any = 1.0, mask: Any = N
     --------
     >>> import numpy as np
     >>> from camgeo import Pose
-    >>> from camgeo.camera import create_camera
     >>> from camgeo.render import box, render_mesh
+    >>> from camgeo.camera import create_camera
     >>> camera = create_camera(fx=20.0, image_size=(16, 12))
     >>> rendering = render_mesh(camera, box(1.0, face_colors=np.ones((6, 3))),
     ...                         Pose(np.eye(3), [0.0, 0.0, 3.0]))

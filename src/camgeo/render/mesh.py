@@ -26,6 +26,7 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo._validation import as_float_arrays, check_finite_pose, check_positive, shape_text
+from camgeo.conventions import check_faces
 from camgeo.lie.se3 import Pose
 from camgeo.render.textures import random_texture
 
@@ -82,24 +83,9 @@ def _colors(name: str, value: Any, rows: str | None) -> np.ndarray:
 
 def _check_faces(faces: Any, num_vertices: int) -> np.ndarray:
     array = np.asarray(_backend.to_numpy(faces) if _backend.is_torch(faces) else faces)
-    if array.dtype.kind not in "iu" or array.dtype == bool:
-        if array.size == 0 and array.ndim == 2 and array.shape[1] == 3:
-            raise ValueError("faces must have F >= 1 (the mesh is empty); got F=0")
-        raise TypeError(
-            f"faces must be an integer array of vertex indices; got dtype {array.dtype}"
-        )
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise ValueError(f"faces must have shape (F, 3); got {shape_text(array.shape)}")
-    if array.shape[0] == 0:
+    if array.shape == (0, 3):  # of any dtype: say what is wrong with it first
         raise ValueError("faces must have F >= 1 (the mesh is empty); got F=0")
-    low, high = int(array.min()), int(array.max())
-    if low < 0 or high >= num_vertices:
-        bad = low if low < 0 else high
-        raise ValueError(
-            f"faces must index vertices in [0, {num_vertices - 1}] (V={num_vertices}); "
-            f"got index {bad}"
-        )
-    return np.ascontiguousarray(array, dtype=np.int64)
+    return np.ascontiguousarray(check_faces(array, num_vertices), dtype=np.int64)
 
 
 def _check_texture(texture: Any) -> np.ndarray:

@@ -237,8 +237,9 @@ def draw_points(
 
     Parameters
     ----------
-    image : ndarray, shape (H, W), (H, W, 3) or (H, W, 4)
-        uint8, uint16 or float (on [0, 1]); a 2-D image comes back with 3 channels.
+    image : ndarray
+        As for :func:`draw_axes`: (H, W), (H, W, 3) or (H, W, 4), uint8, uint16
+        or float (on [0, 1]); a 2-D image comes back with 3 channels.
     camera_or_pixels : Camera, CameraModel or array_like, shape (N, 2)
         Pixels to draw (camgeo's convention, x right, y down), or the camera
         that projects ``points_world`` (a Camera through its pose, a bare

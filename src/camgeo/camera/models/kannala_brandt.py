@@ -62,7 +62,7 @@ import numpy as np
 
 from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays
-from camgeo.camera.model import CameraModel
+from camgeo.camera.model import CameraModel, intrinsics_from_K
 from camgeo.camera.registry import register_model
 
 __all__ = ["KannalaBrandtModel"]
@@ -327,22 +327,8 @@ class KannalaBrandtModel(CameraModel):
         skew parameter only where ``K[0, 1]`` is not zero, True or False decide
         (False refuses a non-zero ``K[0, 1]``).
         """
-        xp, (K,), _ = as_float_arrays({"K": (K, "(..., 3, 3)")})
-        values = np.asarray(_backend.to_numpy(K))
-        if np.any(values[..., 1, 0] != 0) or np.any(values[..., 2, :] != np.array([0, 0, 1.0])):
-            raise ValueError("K must have the form [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]")
-        nonzero = bool(np.any(values[..., 0, 1] != 0))
-        if skew is False and nonzero:
-            raise ValueError("K has a non-zero K[0, 1] but skew=False")
-        has_skew = nonzero if skew is None else skew
-        return cls.from_intrinsics(
-            K[..., 0, 0],
-            K[..., 1, 1],
-            K[..., 0, 2],
-            K[..., 1, 2],
-            distortion,
-            skew=K[..., 0, 1] if has_skew else None,
-        )
+        fx, fy, cx, cy, skew_value = intrinsics_from_K(K, skew)
+        return cls.from_intrinsics(fx, fy, cx, cy, distortion, skew=skew_value)
 
     def to_opencv(self) -> tuple[np.ndarray, np.ndarray, float]:
         """``(K, D, alpha)`` for ``cv2.fisheye`` (an unbatched model): K (3, 3), D (4,).

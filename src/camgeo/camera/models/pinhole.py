@@ -111,7 +111,7 @@ import numpy as np
 
 from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays
-from camgeo.camera.model import CameraModel
+from camgeo.camera.model import CameraModel, intrinsics_from_K
 from camgeo.camera.registry import register_model
 
 __all__ = ["PinholeModel", "DISTORTION_NAMES", "DISTORTION_COUNTS"]
@@ -183,29 +183,7 @@ class _Terms:
     its work (``k3`` of a 4-coefficient model, the whole denominator below 8).
     """
 
-    __slots__ = (
-        "nd",
-        "fx",
-        "fy",
-        "cx",
-        "cy",
-        "skew",
-        "k1",
-        "k2",
-        "p1",
-        "p2",
-        "k3",
-        "k4",
-        "k5",
-        "k6",
-        "s1",
-        "s2",
-        "s3",
-        "s4",
-        "tau_x",
-        "tau_y",
-        "tilt",
-    )
+    __slots__ = ("nd", "fx", "fy", "cx", "cy", "skew", *DISTORTION_NAMES, "tilt")
 
     def __init__(self, xp, params, nd: int, has_skew: bool):
         self.nd = nd
@@ -693,22 +671,8 @@ class PinholeModel(CameraModel):
         is not zero somewhere; True or False decide (False refuses a non-zero
         ``K[0, 1]``).
         """
-        xp, (K,), _ = as_float_arrays({"K": (K, "(..., 3, 3)")})
-        lower = np.asarray(_backend.to_numpy(K))
-        bottom = lower[..., 2, :]
-        if np.any(lower[..., 1, 0] != 0) or np.any(bottom != np.array([0.0, 0.0, 1.0])):
-            raise ValueError("K must have the form [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]")
-        has_skew = bool(np.any(lower[..., 0, 1] != 0)) if skew is None else skew
-        if not has_skew and np.any(lower[..., 0, 1] != 0):
-            raise ValueError("K has a non-zero K[0, 1] but skew=False")
-        return cls.from_intrinsics(
-            K[..., 0, 0],
-            K[..., 1, 1],
-            K[..., 0, 2],
-            K[..., 1, 2],
-            distortion,
-            skew=K[..., 0, 1] if has_skew else None,
-        )
+        fx, fy, cx, cy, skew_value = intrinsics_from_K(K, skew)
+        return cls.from_intrinsics(fx, fy, cx, cy, distortion, skew=skew_value)
 
     def with_params(self, params: Any) -> PinholeModel:
         """The same structure (coefficient count, skew) with other parameter values."""

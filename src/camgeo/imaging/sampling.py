@@ -307,6 +307,48 @@ def batch_base(layout: _Layout, batch: tuple[int, ...]):
     return xp.reshape(index, (-1, 1)) * (layout.height * layout.width)
 
 
+def scatter_min(xp, size: int, index, values, initial):
+    """``out[j] = min(initial, min of values[i] with index[i] == j)``, shape (size,)."""
+    if xp is _backend.numpy_xp:
+        out = np.full(size, initial, dtype=values.dtype)
+        np.minimum.at(out, index, values)
+        return out
+    # torch is optional (camgeo[torch]); a tensor argument means it is installed
+    import torch
+
+    out = torch.full((size,), initial, dtype=values.dtype, device=values.device)
+    return out.scatter_reduce(0, index, values, reduce="amin", include_self=True)
+
+
+def splat_nearest(layout: _Layout, source_rows, target, key, inside, size: int, fill_value):
+    """The forward warps' z-buffer: each destination slot takes its source with the least key.
+
+    ``target`` (M,) is each source's slot in ``[0, size)`` (``size`` itself where
+    it lands nowhere), ``key`` (M,) what ranks the sources landing on one slot
+    (of equal keys, the first in order wins), ``inside`` (M,) which sources
+    land at all, ``source_rows`` (M,) their rows in ``layout.flat``. Two
+    scatter-minimum passes, the key then the order, leave no ties, so the
+    result is deterministic. Returns the values (size, C) in the image's
+    dtype, ``fill_value`` where nothing landed, and that coverage (size,).
+    """
+    xp = layout.xp
+    if layout.is_torch:
+        key = key.detach()  # the z-buffer is a choice, not differentiable
+    infinity = float("inf")
+    key = xp.where(inside, key, xp.full_like(key, infinity))
+    nearest = scatter_min(xp, size + 1, target, key, infinity)
+    nobody = int(key.shape[0])
+    order = arange(xp, nobody, xp.int64, layout.device)
+    contender = inside & (key == xp.take(nearest, target, axis=0))
+    contender = xp.where(contender, order, xp.full_like(order, nobody))
+    winner = scatter_min(xp, size + 1, target, contender, nobody)[:size]
+    covered = winner < nobody
+    rows = xp.take(source_rows, xp.where(covered, winner, xp.zeros_like(winner)), axis=0)
+    values = gather_rows(layout, xp.reshape(rows, (1, -1)), None)[0]
+    fill_array = xp.asarray(fill_value, dtype=values.dtype, **device_kw(layout))
+    return xp.where(covered[:, None], values, fill_array), covered
+
+
 # Kernels (array API: the reference, and the torch path) -------------------------------------
 
 
@@ -444,6 +486,22 @@ def _cv2():
     return cv2
 
 
+def opencv_source(layout: _Layout, image, interpolation, padding, fill, output_kind):
+    """What every cv2 fast path passes OpenCV: (source, interpolation flag, border mode, fill).
+
+    The source is contiguous, float32 where ``output_kind`` asks for a float
+    output, and 2D for one channel; the fill is the image's value of ``fill``.
+    """
+    cv2 = _cv2()
+    src = image if output_kind is None or image.dtype == np.float32 else image.astype(np.float32)
+    if src.ndim == 3 and src.shape[2] == 1:
+        src = src[:, :, 0]
+    src = np.ascontiguousarray(src)
+    flag = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
+    border = cv2.BORDER_CONSTANT if padding == "constant" else cv2.BORDER_REPLICATE
+    return src, flag, border, fill_as_image_value(layout, fill)
+
+
 def _remap_needs_range_guard() -> bool:
     return int(_cv2().__version__.split(".")[0]) < 5
 
@@ -516,12 +574,9 @@ def sample_remap(
     NaN and infinite pixels; ``guard`` (implied by ``check_finite`` and by
     OpenCV 4) clips coordinates beyond the fixed-point range first.
     """
-    cv2 = _cv2()
-    fill_value = fill_as_image_value(layout, fill)
-    src = image if output_kind is None or image.dtype == np.float32 else image.astype(np.float32)
-    if src.ndim == 3 and src.shape[2] == 1:
-        src = src[:, :, 0]
-    src = np.ascontiguousarray(src)
+    src, flag, border, fill_value = opencv_source(
+        layout, image, interpolation, padding, fill, output_kind
+    )
     with np.errstate(over="ignore"):  # float64 beyond float32's range: clipped below
         map32 = np.ascontiguousarray(pixels, dtype=np.float32)
     guard = guard or check_finite or _remap_needs_range_guard()
@@ -532,8 +587,6 @@ def sample_remap(
         # Finite float64 beyond float32's range became infinite: clip those first.
         bound = max(layout.height, layout.width) + _CLIP_MARGIN
         map32 = np.clip(pixels, -_CLIP_MARGIN, bound).astype(np.float32)
-    flag = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
-    border = cv2.BORDER_CONSTANT if padding == "constant" else cv2.BORDER_REPLICATE
     values = _remap_any(src, map32, flag, border, (fill_value,) * 4, layout.channels)
     valid = None
     if padding == "mask" or valid_in is not None:
@@ -681,21 +734,16 @@ def sample_image(
         pixels, xp, device=layout.device, check_finite=check_finite and not use_remap
     )
     sample_shape = tuple(int(n) for n in pixels.shape[:-1])
+    options = {
+        "interpolation": interpolation,
+        "padding": padding,
+        "fill": fill,
+        "output_kind": output_kind,
+    }
     if use_remap:
-        values, valid = sample_remap(
-            layout,
-            image,
-            pixels,
-            interpolation=interpolation,
-            padding=padding,
-            fill=fill,
-            output_kind=output_kind,
-            check_finite=check_finite,
+        return remap_result(
+            layout, image, pixels, sample_shape, check_finite=check_finite, **options
         )
-        values = values.reshape(sample_shape if layout.gray else sample_shape + (layout.channels,))
-        if padding == "mask":
-            return values, valid.reshape(sample_shape)
-        return values
     if layout.is_torch:
         k = len(layout.batch)
         if len(sample_shape) < k:
@@ -709,19 +757,22 @@ def sample_image(
         sample_shape = sample_shape[k:]
     else:
         batch = ()
-    values, valid = sample_batched(
-        layout,
-        pixels,
-        batch,
-        sample_shape,
-        interpolation=interpolation,
-        padding=padding,
-        fill=fill,
-        output_kind=output_kind,
-    )
-    if padding == "mask":
-        return values, valid
-    return values
+    return masked_result(*sample_batched(layout, pixels, batch, sample_shape, **options), padding)
+
+
+def masked_result(values, valid, padding):
+    """The public samplers' and warps' result: ``(values, valid)`` for ``"mask"``, else values."""
+    return (values, valid) if padding == "mask" else values
+
+
+def remap_result(layout, image, pixels, sample_shape, **options):
+    """:func:`sample_remap` of ``pixels`` (sample_shape + (2,)), returned as the public
+    functions return it: values sample_shape (+ (C,)), and valid sample_shape for ``"mask"``."""
+    values, valid = sample_remap(layout, image, pixels, **options)
+    values = values.reshape(sample_shape if layout.gray else sample_shape + (layout.channels,))
+    if options["padding"] != "mask":
+        return values  # valid may be None: only the mask padding computes it
+    return values, valid.reshape(sample_shape)
 
 
 def sample_batched(

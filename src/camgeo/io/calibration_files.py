@@ -573,64 +573,86 @@ def _matrix_problem(rows, cols, data) -> str:
     return "must be a numeric matrix; its dt or data are malformed"
 
 
-def _read_opencv(label: str, text: str) -> CalibrationFile:
-    # OpenCV loads on first use: it costs about 50 ms to import
-    import cv2
+class _OpenCVNodes:
+    """The top-level nodes of an OpenCV FileStorage file, read as matrices and numbers.
 
-    fields = _Fields(label)
-    try:
-        storage = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
-    except (cv2.error, SystemError) as error:
-        detail = str(error.__cause__ or error).strip().splitlines()[-1]
-        raise ValueError(f"{label}: not a readable OpenCV FileStorage file ({detail})") from None
-    if not storage.isOpened():
-        raise ValueError(f"{label}: not a readable OpenCV FileStorage file")
-    try:
-        root = storage.root(0)
-        keys = tuple(root.keys()) if root.isMap() else ()
-    except cv2.error:
-        keys = ()
-    if not keys:
-        raise ValueError(f"{label}: empty OpenCV FileStorage file (no fields)")
-    nodes = {key: root.getNode(key) for key in keys}
+    Every error names the file and the field, through :class:`_Fields`.
+    """
 
-    def matrix(name: str, *, required: bool) -> np.ndarray | None:
-        node = nodes.get(name)
+    def __init__(self, label: str, text: str):
+        # OpenCV loads on first use: it costs about 50 ms to import
+        import cv2
+
+        self.fields = _Fields(label)
+        try:
+            storage = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+        except (cv2.error, SystemError) as error:
+            detail = str(error.__cause__ or error).strip().splitlines()[-1]
+            raise ValueError(
+                f"{label}: not a readable OpenCV FileStorage file ({detail})"
+            ) from None
+        if not storage.isOpened():
+            raise ValueError(f"{label}: not a readable OpenCV FileStorage file")
+        try:
+            root = storage.root(0)
+            keys = tuple(root.keys()) if root.isMap() else ()
+        except cv2.error:
+            keys = ()
+        if not keys:
+            raise ValueError(f"{label}: empty OpenCV FileStorage file (no fields)")
+        self._storage = storage  # the nodes are views into it: it must outlive them
+        self.keys = keys
+        self.nodes = {key: root.getNode(key) for key in keys}
+
+    def fail(self, field_name: str, message: str) -> ValueError:
+        return self.fields.fail(field_name, message)
+
+    def matrix(self, name: str, *, required: bool) -> np.ndarray | None:
+        """Field ``name`` as a 2-D float64 array (a number is 1x1, a sequence 1xN)."""
+        node = self.nodes.get(name)
         if node is None:
             if required:
-                raise fields.fail(name, "is missing")
+                raise self.fail(name, "is missing")
             return None
         if node.isInt() or node.isReal():
             return np.array([[node.real()]])
         if node.isSeq():
             values = [node.at(i) for i in range(node.size())]
             if not all(v.isInt() or v.isReal() for v in values):
-                raise fields.fail(name, "must be a numeric matrix; got a non-numeric sequence")
+                raise self.fail(name, "must be a numeric matrix; got a non-numeric sequence")
             return np.array([[v.real() for v in values]]).reshape(1, -1)
         if node.isMap():
-            try:
-                value = node.mat()
-            except cv2.error:
-                value = None
-            if value is None:
-                # OpenCV reads an empty matrix (rows or cols 0, data []) as None.
-                rows, cols, data = (node.getNode(k) for k in ("rows", "cols", "data"))
-                empty = (
-                    rows.isInt()
-                    and cols.isInt()
-                    and 0 in (rows.real(), cols.real())
-                    and (data.isNone() or (data.isSeq() and data.size() == 0))
-                )
-                if not empty:
-                    raise fields.fail(name, _matrix_problem(rows, cols, data))
-                return np.zeros((0, 0))
-            value = np.asarray(value, dtype=np.float64)
-            return value if value.ndim == 2 else value.reshape(value.shape[0], -1)
+            return self._opencv_matrix(name, node)
         kind = "a string" if node.isString() else "not a matrix"
-        raise fields.fail(name, f"must be a numeric matrix; got {kind}")
+        raise self.fail(name, f"must be a numeric matrix; got {kind}")
 
-    def integer(name: str) -> Any:
-        node = nodes.get(name)
+    def _opencv_matrix(self, name: str, node) -> np.ndarray:
+        """An ``!!opencv-matrix`` node as a 2-D float64 array."""
+        # OpenCV loads on first use (the constructor imported it already)
+        import cv2
+
+        try:
+            value = node.mat()
+        except cv2.error:
+            value = None
+        if value is None:
+            # OpenCV reads an empty matrix (rows or cols 0, data []) as None.
+            rows, cols, data = (node.getNode(k) for k in ("rows", "cols", "data"))
+            empty = (
+                rows.isInt()
+                and cols.isInt()
+                and 0 in (rows.real(), cols.real())
+                and (data.isNone() or (data.isSeq() and data.size() == 0))
+            )
+            if not empty:
+                raise self.fail(name, _matrix_problem(rows, cols, data))
+            return np.zeros((0, 0))
+        value = np.asarray(value, dtype=np.float64)
+        return value if value.ndim == 2 else value.reshape(value.shape[0], -1)
+
+    def integer(self, name: str) -> Any:
+        """Field ``name`` as an int, or what it holds instead (for the error), or None."""
+        node = self.nodes.get(name)
         if node is None:
             return None
         if node.isInt():
@@ -639,17 +661,46 @@ def _read_opencv(label: str, text: str) -> CalibrationFile:
             return node.string()
         return node.real() if node.isReal() else "a matrix or sequence"
 
-    def number(name: str) -> float | None:
-        node = nodes.get(name)
+    def number(self, name: str) -> float | None:
+        """Field ``name`` as a float, or None if absent."""
+        node = self.nodes.get(name)
         if node is None:
             return None
         if not (node.isInt() or node.isReal()):
-            raise fields.fail(name, "must be a number")
+            raise self.fail(name, "must be a number")
         return float(node.real())
 
-    # The model: distortion_model (a name) and fisheye_model (OpenCV's tutorial marker).
+    def scalar(self, key: str) -> Any:
+        """Field ``key`` as a str, int, float or matrix; None for what is none of these."""
+        node = self.nodes[key]
+        if node.isString():
+            return node.string()
+        if node.isInt():
+            return int(node.real())
+        if node.isReal():
+            return float(node.real())
+        try:
+            return self.matrix(key, required=True)
+        except ValueError:
+            return None  # a nested map or a mixed sequence: kept as present
+
+
+def _read_opencv(label: str, text: str) -> CalibrationFile:
+    reader = _OpenCVNodes(label, text)
+    model_name = _opencv_model_name(reader)
+    values = _opencv_params(reader, model_name)
+    image_size = _opencv_image_size(reader)
+    pose = _opencv_pose(reader)
+    camera = _build_camera(reader.fields, model_name, values, image_size, pose)
+    rms, per_view, poses = _opencv_views(reader)
+    extra = {key: reader.scalar(key) for key in reader.keys if key not in _OPENCV_FIELDS}
+    return CalibrationFile(camera, rms, per_view, poses, extra)
+
+
+def _opencv_model_name(reader: _OpenCVNodes) -> str:
+    """The model: distortion_model (a name) and fisheye_model (OpenCV's tutorial marker)."""
     model_name = None
-    node = nodes.get("distortion_model")
+    node = reader.nodes.get("distortion_model")
     if node is not None:
         given = node.string() if node.isString() else None
         if given is not None and given.lower() in _PINHOLE_NAMES:
@@ -657,24 +708,28 @@ def _read_opencv(label: str, text: str) -> CalibrationFile:
         elif given is not None and given.lower() in _FISHEYE_NAMES:
             model_name = "kannala_brandt"
         else:
-            raise fields.fail(
+            raise reader.fail(
                 "distortion_model",
                 f"must be one of {', '.join(_PINHOLE_NAMES + _FISHEYE_NAMES)}; "
                 f"got {given if given is not None else 'a non-string value'!r}",
             )
-    marker = integer("fisheye_model")
+    marker = reader.integer("fisheye_model")
     if marker is not None:
         if marker not in (0, 1) or isinstance(marker, str | float):
-            raise fields.fail("fisheye_model", f"must be 0 or 1; got {marker!r}")
+            raise reader.fail("fisheye_model", f"must be 0 or 1; got {marker!r}")
         from_marker = "kannala_brandt" if marker == 1 else "pinhole"
         if model_name is not None and model_name != from_marker:
-            raise fields.fail(
+            raise reader.fail(
                 "fisheye_model", f"is {marker} but distortion_model says {model_name!r}"
             )
         model_name = from_marker
-    model_name = model_name or "pinhole"
+    return model_name or "pinhole"
 
-    K = matrix("camera_matrix", required=True)
+
+def _opencv_params(reader: _OpenCVNodes, model_name: str) -> dict:
+    """The model's parameters (name -> float) from camera_matrix and distortion_coefficients."""
+    fields = reader.fields
+    K = reader.matrix("camera_matrix", required=True)
     if K.shape != (3, 3):
         raise fields.fail("camera_matrix", f"must be a 3x3 matrix; got {_shape_text(K.shape)}")
     _finite(fields, "camera_matrix", K)
@@ -684,7 +739,7 @@ def _read_opencv(label: str, text: str) -> CalibrationFile:
             f"must have the form [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]; got rows "
             f"{K[1].tolist()} and {K[2].tolist()}",
         )
-    dist = matrix("distortion_coefficients", required=model_name == "kannala_brandt")
+    dist = reader.matrix("distortion_coefficients", required=model_name == "kannala_brandt")
     if dist is None:
         dist = np.zeros((0, 0))
     if dist.size and 1 not in dist.shape:
@@ -708,33 +763,44 @@ def _read_opencv(label: str, text: str) -> CalibrationFile:
     for focal, field_name in (("fx", "camera_matrix[0, 0]"), ("fy", "camera_matrix[1, 1]")):
         if not values[focal] > 0:
             raise fields.fail(field_name, f"({focal}) must be > 0; got {values[focal]:g}")
+    return values
 
-    width, height = integer("image_width"), integer("image_height")
+
+def _opencv_image_size(reader: _OpenCVNodes) -> tuple[int, int] | None:
+    width, height = reader.integer("image_width"), reader.integer("image_height")
     if (width is None) != (height is None):
         missing = "image_height" if height is None else "image_width"
-        raise fields.fail(missing, "is missing (image_width and image_height go together)")
-    image_size = None if width is None else _image_size(fields, width, height)
+        raise reader.fail(missing, "is missing (image_width and image_height go together)")
+    return None if width is None else _image_size(reader.fields, width, height)
 
-    pose = None
-    rotation = matrix("cam_from_world_rotation", required=False)
-    translation = matrix("cam_from_world_translation", required="cam_from_world_rotation" in nodes)
-    if rotation is not None or translation is not None:
-        if rotation is None:
-            raise fields.fail("cam_from_world_rotation", "is missing")
-        rotation = _rotation(fields, "cam_from_world_rotation", rotation)
-        if translation.size != 3:
-            raise fields.fail(
-                "cam_from_world_translation",
-                f"must be a 3x1 matrix; got {_shape_text(translation.shape)}",
-            )
-        translation = _finite(fields, "cam_from_world_translation", translation.reshape(3))
-        pose = Pose(rotation, translation, assume_valid=True)
-    camera = _build_camera(fields, model_name, values, image_size, pose)
 
-    rms = number("avg_reprojection_error")
+def _opencv_pose(reader: _OpenCVNodes) -> Pose | None:
+    """cam_from_world from cam_from_world_rotation and cam_from_world_translation, if given."""
+    rotation = reader.matrix("cam_from_world_rotation", required=False)
+    translation = reader.matrix(
+        "cam_from_world_translation", required="cam_from_world_rotation" in reader.nodes
+    )
+    if rotation is None and translation is None:
+        return None
+    if rotation is None:
+        raise reader.fail("cam_from_world_rotation", "is missing")
+    rotation = _rotation(reader.fields, "cam_from_world_rotation", rotation)
+    if translation.size != 3:
+        raise reader.fail(
+            "cam_from_world_translation",
+            f"must be a 3x1 matrix; got {_shape_text(translation.shape)}",
+        )
+    translation = _finite(reader.fields, "cam_from_world_translation", translation.reshape(3))
+    return Pose(rotation, translation, assume_valid=True)
+
+
+def _opencv_views(reader: _OpenCVNodes):
+    """rms_px, the per-view errors and the per-view cams_from_target (each None if absent)."""
+    fields = reader.fields
+    rms = reader.number("avg_reprojection_error")
     if rms is not None and not (math.isfinite(rms) and rms >= 0):
         raise fields.fail("avg_reprojection_error", f"must be finite and >= 0; got {rms:g}")
-    per_view = matrix("per_view_reprojection_errors", required=False)
+    per_view = reader.matrix("per_view_reprojection_errors", required=False)
     if per_view is not None:
         if per_view.size and 1 not in per_view.shape:
             raise fields.fail(
@@ -743,7 +809,7 @@ def _read_opencv(label: str, text: str) -> CalibrationFile:
             )
         per_view = _finite(fields, "per_view_reprojection_errors", per_view.reshape(-1))
     poses = None
-    extrinsics = matrix("extrinsic_parameters", required=False)
+    extrinsics = reader.matrix("extrinsic_parameters", required=False)
     if extrinsics is not None:
         if extrinsics.ndim != 2 or extrinsics.shape[1] != 6:
             raise fields.fail(
@@ -758,24 +824,7 @@ def _read_opencv(label: str, text: str) -> CalibrationFile:
                 f"must have one value per view of extrinsic_parameters "
                 f"({extrinsics.shape[0]}); got {per_view.size}",
             )
-
-    extra = {}
-    for key in keys:
-        if key in _OPENCV_FIELDS:
-            continue
-        node = nodes[key]
-        if node.isString():
-            extra[key] = node.string()
-        elif node.isInt():
-            extra[key] = int(node.real())
-        elif node.isReal():
-            extra[key] = float(node.real())
-        else:
-            try:
-                extra[key] = matrix(key, required=True)
-            except ValueError:
-                extra[key] = None  # a nested map or a mixed sequence: kept as present
-    return CalibrationFile(camera, rms, per_view, poses, extra)
+    return rms, per_view, poses
 
 
 # camgeo's JSON layout ------------------------------------------------------------------

@@ -460,6 +460,51 @@ def solve_least_squares(
         message names the group and the shape expected), or for bad options.
     """
     start_time = time.perf_counter()
+    damping = _check_options(
+        problem,
+        max_iterations,
+        function_tolerance,
+        gradient_tolerance,
+        parameter_tolerance,
+        initial_damping,
+    )
+    report, bar = _progress_printer(progress, max_iterations)
+
+    values = dict(problem.values)
+    num_rows = [group.num_rows for group in problem.groups]
+    outputs, failure = _evaluate(problem, values, num_rows)
+    if failure:
+        return _failed_at_start(problem, values, failure, start_time)
+    num_rows = [out.residuals.shape[0] for out in outputs]
+    compiled = _Compiled(problem, outputs)
+    solver = linear_solver_for(linear_solver, compiled.assembly.pattern)
+    whitened, cost, residual_norm = _whiten_all(problem, outputs)
+    run = _Iterations(
+        compiled,
+        solver,
+        num_rows,
+        _State(values, outputs, whitened, cost, residual_norm),
+        damping,
+        _Tolerances(function_tolerance, gradient_tolerance, parameter_tolerance),
+        report,
+    )
+    try:
+        termination, detail = run.until_stopped(max_iterations)
+    finally:
+        if bar is not None:
+            bar.close()
+    return run.result(termination, detail, initial_cost=cost, start_time=start_time)
+
+
+def _check_options(
+    problem,
+    max_iterations,
+    function_tolerance,
+    gradient_tolerance,
+    parameter_tolerance,
+    initial_damping,
+) -> float:
+    """Refuse bad arguments of :func:`solve_least_squares`; the initial damping."""
     if not isinstance(problem, Problem):
         raise TypeError(f"problem must be a Problem; got {type(problem).__name__}")
     if (
@@ -475,177 +520,217 @@ def solve_least_squares(
     ):
         if value != 0:
             check_positive(name, value)
-    damping = check_positive("initial_damping", initial_damping)
-    report, bar = _progress_printer(progress, max_iterations)
+    return check_positive("initial_damping", initial_damping)
 
-    values = dict(problem.values)
-    num_rows = [group.num_rows for group in problem.groups]
-    outputs, failure = _evaluate(problem, values, num_rows)
-    if failure:
-        return _failed_at_start(problem, values, failure, start_time)
-    num_rows = [out.residuals.shape[0] for out in outputs]
-    compiled = _Compiled(problem, outputs)
-    assembly = compiled.assembly
-    solver = linear_solver_for(linear_solver, assembly.pattern)
-    whitened, cost, residual_norm = _whiten_all(problem, outputs)
-    state = _State(values, outputs, whitened, cost, residual_norm)
-    initial_cost = cost
-    hessian, gradient = assembly.build(whitened)
-    diagonal = assembly.hessian_diagonal(hessian)
-    scale = compiled.coordinate_scale(values)
-    history: list[IterationRecord] = []
-    factor = 2.0
-    termination, detail = Termination.MAX_ITERATIONS, f"({max_iterations} reached)"
-    if assembly.size == 0 or not compiled.free.any():
-        termination, detail = Termination.PARAMETER_TOLERANCE, "(every parameter is fixed)"
-        max_iterations = 0
-    elif state.cost == 0.0:
-        termination, detail = Termination.ZERO_COST, ""
-        max_iterations = 0
 
-    def record_rejected(step_norm: float) -> None:
-        """History (and progress) for an iteration whose step was not tried or not taken."""
+@dataclass(frozen=True)
+class _Tolerances:
+    function: float
+    gradient: float
+    parameter: float
+
+
+class _Iterations:
+    """One Levenberg-Marquardt run: the current point, its normal equations and the damping."""
+
+    def __init__(self, compiled, solver, num_rows, state, damping, tolerances, report):
+        self.compiled = compiled
+        self.problem = compiled.problem
+        self.assembly = compiled.assembly
+        self.solver = solver
+        self.num_rows = num_rows
+        self.damping = damping
+        self.factor = 2.0  # what a rejected step multiplies the damping by; doubles each time
+        self.tolerances = tolerances
+        self.report = report
+        self.history: list[IterationRecord] = []
+        self.gradient_measure = math.nan
+        self._move_to(state)
+
+    def _move_to(self, state: _State) -> None:
+        """Take ``state`` as the current point and linearize there."""
+        self.state = state
+        self.hessian, self.gradient = self.assembly.build(state.whitened)
+        self.diagonal = self.assembly.hessian_diagonal(self.hessian)
+        self.scale = self.compiled.coordinate_scale(state.values)
+
+    def until_stopped(self, max_iterations: int) -> tuple[Termination, str]:
+        """Iterate until a stopping rule holds: the termination and its detail."""
+        if self.assembly.size == 0 or not self.compiled.free.any():
+            return Termination.PARAMETER_TOLERANCE, "(every parameter is fixed)"
+        if self.state.cost == 0.0:
+            return Termination.ZERO_COST, ""
+        tolerance = self.tolerances.gradient
+        for iteration in range(1, max_iterations + 1):
+            self.gradient_measure = _gradient_measure(
+                self.diagonal, self.gradient, self.state.residual_norm
+            )
+            if self.gradient_measure <= tolerance:
+                detail = f"(scaled gradient {self.gradient_measure:.2e} <= {tolerance:g})"
+                return Termination.GRADIENT_TOLERANCE, detail
+            stop = self._iterate(iteration)
+            if stop is not None:
+                return stop
+        return Termination.MAX_ITERATIONS, f"({max_iterations} reached)"
+
+    def _iterate(self, iteration: int) -> tuple[Termination, str] | None:
+        """One linear solve and the step it gives, taken or not; a termination, or None."""
+        tick = time.perf_counter()
+        equations = self.assembly.equations(
+            self.hessian, self.gradient, self.damping, self.diagonal
+        )
+        step = self._solve(equations)
+        if step is None:
+            self._record_rejected(iteration, math.nan, tick)
+            self._reject()
+            if self.damping > MAX_DAMPING:
+                return Termination.NO_DECREASE, "(the linear solver failed)"
+            return None
+        step = np.where(self.compiled.free, step, 0.0)
+        step_norm = float(np.linalg.norm(step))
+        stop = self._small_step(equations, step)
+        if stop is not None:
+            self._record_rejected(iteration, step_norm, tick)
+            return stop
+        curvature = self.assembly.model_curvature(self.state.whitened, step)
+        predicted = -(float(self.gradient @ step) + 0.5 * curvature)
+        candidate_values = self.compiled.plus(self.state.values, step)
+        candidate_outputs, failure = _evaluate(self.problem, candidate_values, self.num_rows)
+        if failure:
+            self._record_rejected(iteration, step_norm, tick)
+            return Termination.NON_FINITE, f"({failure} at iteration {iteration})"
+        candidate_whitened, candidate_cost, candidate_norm = _whiten_all(
+            self.problem, candidate_outputs
+        )
+        old_cost = self.state.cost
+        actual = old_cost - candidate_cost
+        ratio = actual / predicted if predicted > 0 else (math.inf if actual > 0 else -math.inf)
+        accepted = actual > 0 and (predicted <= 0 or ratio > MIN_RATIO)
         record = IterationRecord(
-            iteration, state.cost, math.nan, damping, step_norm, gradient_measure,
-            math.nan, False, time.perf_counter() - tick,
-        )  # fmt: skip
-        history.append(record)
-        if report:
-            report(record)
-
-    try:
-        iteration = 0
-        while iteration < max_iterations:
-            gradient_measure = _gradient_measure(diagonal, gradient, state.residual_norm)
-            if gradient_measure <= gradient_tolerance:
-                termination = Termination.GRADIENT_TOLERANCE
-                detail = f"(scaled gradient {gradient_measure:.2e} <= {gradient_tolerance:g})"
-                break
-            iteration += 1
-            tick = time.perf_counter()
-            equations = assembly.equations(hessian, gradient, damping, diagonal)
-            try:
-                step = np.asarray(solver(equations), dtype=np.float64)
-                if step.shape != (assembly.size,):
-                    raise ValueError(
-                        f"linear_solver must return a step of shape ({assembly.size},); "
-                        f"got {shape_text(step.shape)}"
-                    )
-                solved = _all_finite(step)
-            except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
-                solved = False
-            if not solved:
-                record_rejected(math.nan)
-                damping, factor = damping * factor, factor * 2.0
-                if damping > MAX_DAMPING:
-                    termination, detail = Termination.NO_DECREASE, "(the linear solver failed)"
-                    break
-                continue
-            step = np.where(compiled.free, step, 0.0)
-            step_norm = float(np.linalg.norm(step))
-            # MINPACK's test in the units of the residuals: |D step| <= tol (|D x| + tol).
-            root = np.sqrt(equations.diagonal)
-            scaled_step = float(np.linalg.norm(root * step))
-            scaled_x = float(np.linalg.norm(root * scale * compiled.free))
-            if scaled_step <= parameter_tolerance * (scaled_x + parameter_tolerance):
-                termination = Termination.PARAMETER_TOLERANCE
-                detail = (
-                    f"(scaled step {scaled_step:.2e} <= {parameter_tolerance:g} * "
-                    f"({scaled_x:.2e} + tolerance))"
-                )
-                record_rejected(step_norm)
-                break
-            curvature = assembly.model_curvature(state.whitened, step)
-            predicted = -(float(gradient @ step) + 0.5 * curvature)
-            candidate_values = compiled.plus(state.values, step)
-            candidate_outputs, failure = _evaluate(problem, candidate_values, num_rows)
-            if failure:
-                termination, detail = (
-                    Termination.NON_FINITE,
-                    f"({failure} at iteration {iteration})",
-                )
-                record_rejected(step_norm)
-                break
-            candidate_whitened, candidate_cost, candidate_norm = _whiten_all(
-                problem, candidate_outputs
-            )
-            actual = state.cost - candidate_cost
-            ratio = actual / predicted if predicted > 0 else (math.inf if actual > 0 else -math.inf)
-            accepted = actual > 0 and (predicted <= 0 or ratio > MIN_RATIO)
-            record = IterationRecord(
-                iteration,
-                candidate_cost if accepted else state.cost,
+            iteration,
+            candidate_cost if accepted else old_cost,
+            candidate_cost,
+            self.damping,
+            step_norm,
+            self.gradient_measure,
+            ratio,
+            accepted,
+            0.0,
+        )
+        if accepted:
+            candidate = _State(
+                candidate_values,
+                candidate_outputs,
+                candidate_whitened,
                 candidate_cost,
-                damping,
-                step_norm,
-                gradient_measure,
-                ratio,
-                accepted,
-                0.0,
+                candidate_norm,
             )
-            if accepted:
-                old_cost = state.cost
-                state = _State(
-                    candidate_values,
-                    candidate_outputs,
-                    candidate_whitened,
-                    candidate_cost,
-                    candidate_norm,
-                )
-                hessian, gradient = assembly.build(candidate_whitened)
-                diagonal = assembly.hessian_diagonal(hessian)
-                scale = compiled.coordinate_scale(candidate_values)
-                damping = max(
-                    MIN_DAMPING, damping * max(1.0 / 3.0, 1.0 - (2.0 * min(ratio, 1.0) - 1.0) ** 3)
-                )
-                factor = 2.0
-            else:
-                damping, factor = damping * factor, factor * 2.0
-            record = _with_seconds(record, time.perf_counter() - tick)
-            history.append(record)
-            if report:
-                report(record)
-            if accepted:
-                if state.cost == 0.0:
-                    termination, detail = Termination.ZERO_COST, ""
-                    break
-                if actual <= function_tolerance * old_cost:
-                    termination = Termination.FUNCTION_TOLERANCE
-                    detail = (
-                        f"(relative decrease {actual / old_cost:.2e} <= {function_tolerance:g})"
-                    )
-                    break
-            elif damping > MAX_DAMPING:
-                termination = Termination.NO_DECREASE
-                detail = (
-                    f"(damping above {MAX_DAMPING:g}; check the Jacobians with check_jacobians)"
-                )
-                break
-    finally:
-        if bar is not None:
-            bar.close()
+            self._accept(candidate, ratio)
+        else:
+            self._reject()
+        self._record(_with_seconds(record, time.perf_counter() - tick))
+        return self._stopping_rule(accepted, actual, old_cost)
 
-    final = (compiled, hessian, gradient, state.cost)
-    return LeastSquaresResult(
-        values=MappingProxyType(dict(state.values)),
-        success=termination.converged,
-        termination=termination,
-        reason=f"{termination.value} {detail}".strip(),
-        initial_cost=initial_cost,
-        final_cost=state.cost,
-        num_iterations=len(history),
-        history=tuple(history),
-        residuals=MappingProxyType(
-            {
-                group.name: out.residuals
-                for group, out in zip(problem.groups, state.outputs, strict=True)
-            }
-        ),
-        num_residuals=compiled.num_residuals,
-        num_free=int(compiled.free.sum()),
-        seconds=time.perf_counter() - start_time,
-        _final=final,
-    )
+    def _solve(self, equations: NormalEquations) -> np.ndarray | None:
+        """The linear solver's step, or None where it failed or gave a non-finite step."""
+        size = self.assembly.size
+        try:
+            step = np.asarray(self.solver(equations), dtype=np.float64)
+            if step.shape != (size,):
+                raise ValueError(
+                    f"linear_solver must return a step of shape ({size},); "
+                    f"got {shape_text(step.shape)}"
+                )
+            solved = _all_finite(step)
+        except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+            solved = False
+        return step if solved else None
+
+    def _small_step(self, equations: NormalEquations, step: np.ndarray):
+        """MINPACK's test in the units of the residuals: |D step| <= tol (|D x| + tol)."""
+        tolerance = self.tolerances.parameter
+        root = np.sqrt(equations.diagonal)
+        scaled_step = float(np.linalg.norm(root * step))
+        scaled_x = float(np.linalg.norm(root * self.scale * self.compiled.free))
+        if scaled_step <= tolerance * (scaled_x + tolerance):
+            detail = (
+                f"(scaled step {scaled_step:.2e} <= {tolerance:g} * ({scaled_x:.2e} + tolerance))"
+            )
+            return Termination.PARAMETER_TOLERANCE, detail
+        return None
+
+    def _accept(self, candidate: _State, ratio: float) -> None:
+        """Move to ``candidate``; Nielsen's rule shrinks the damping by the gain ratio."""
+        self._move_to(candidate)
+        self.damping = max(
+            MIN_DAMPING, self.damping * max(1.0 / 3.0, 1.0 - (2.0 * min(ratio, 1.0) - 1.0) ** 3)
+        )
+        self.factor = 2.0
+
+    def _reject(self) -> None:
+        self.damping, self.factor = self.damping * self.factor, self.factor * 2.0
+
+    def _stopping_rule(self, accepted: bool, actual: float, old_cost: float):
+        """The termination after a step (``actual``: its decrease of ``old_cost``), or None."""
+        if accepted:
+            if self.state.cost == 0.0:
+                return Termination.ZERO_COST, ""
+            tolerance = self.tolerances.function
+            if actual <= tolerance * old_cost:
+                return (
+                    Termination.FUNCTION_TOLERANCE,
+                    f"(relative decrease {actual / old_cost:.2e} <= {tolerance:g})",
+                )
+        elif self.damping > MAX_DAMPING:
+            return (
+                Termination.NO_DECREASE,
+                f"(damping above {MAX_DAMPING:g}; check the Jacobians with check_jacobians)",
+            )
+        return None
+
+    def _record_rejected(self, iteration: int, step_norm: float, tick: float) -> None:
+        """History (and progress) for an iteration whose step was not tried or not taken."""
+        self._record(
+            IterationRecord(
+                iteration,
+                self.state.cost,
+                math.nan,
+                self.damping,
+                step_norm,
+                self.gradient_measure,
+                math.nan,
+                False,
+                time.perf_counter() - tick,
+            )  # fmt: skip
+        )
+
+    def _record(self, record: IterationRecord) -> None:
+        self.history.append(record)
+        if self.report:
+            self.report(record)
+
+    def result(self, termination, detail, *, initial_cost, start_time) -> LeastSquaresResult:
+        state, compiled = self.state, self.compiled
+        return LeastSquaresResult(
+            values=MappingProxyType(dict(state.values)),
+            success=termination.converged,
+            termination=termination,
+            reason=f"{termination.value} {detail}".strip(),
+            initial_cost=initial_cost,
+            final_cost=state.cost,
+            num_iterations=len(self.history),
+            history=tuple(self.history),
+            residuals=MappingProxyType(
+                {
+                    group.name: out.residuals
+                    for group, out in zip(self.problem.groups, state.outputs, strict=True)
+                }
+            ),
+            num_residuals=compiled.num_residuals,
+            num_free=int(compiled.free.sum()),
+            seconds=time.perf_counter() - start_time,
+            _final=(compiled, self.hessian, self.gradient, state.cost),
+        )
 
 
 def _with_seconds(record: IterationRecord, seconds: float) -> IterationRecord:
@@ -712,23 +797,8 @@ def _covariance(result: LeastSquaresResult, blocks, residual_variance) -> Covari
         raise ValueError("covariance needs a solve that evaluated its start; this one failed there")
     compiled, hessian, gradient, cost = result._final
     assembly = compiled.assembly
-    problem = compiled.problem
-    chosen = _chosen(compiled, blocks)
-    layout = {family.name: family for family in assembly.layout}
-    labels, columns = [], []  # columns: index in the system or -1 (fixed / outside)
-    unconstrained = []
-    for name, index in chosen:
-        block = problem.blocks[name]
-        for i in index:
-            for e in range(block.tangent_dim):
-                labels.append((name, int(i), e))
-                if name in layout and block.free[i, e]:
-                    columns.append(layout[name].offset + int(i) * block.tangent_dim + e)
-                else:
-                    columns.append(-1)
-                    if not block.fixed[i, e] and name not in layout:
-                        unconstrained.append(name)
-    columns = np.asarray(columns, dtype=np.int64)
+    labels, columns, unconstrained = _covariance_columns(compiled, _chosen(compiled, blocks))
+    labels = tuple(labels)
     k = len(labels)
     free_columns = np.flatnonzero(compiled.free)
     dimension = len(free_columns)
@@ -741,51 +811,28 @@ def _covariance(result: LeastSquaresResult, blocks, residual_variance) -> Covari
     if unconstrained:
         reason = f"no residual depends on block {sorted(set(unconstrained))[0]!r}"
         return Covariance(
-            matrix, tuple(labels), None, dimension, math.nan, np.zeros((k, 0)), False, reason
+            matrix, labels, None, dimension, math.nan, np.zeros((k, 0)), False, reason
         )
     rank = None
     null_space = np.zeros((k, 0))
     if dimension <= DENSE_COVARIANCE_LIMIT:
-        h = equations.dense(damped=False)[np.ix_(free_columns, free_columns)]
-        diagonal = np.diag(h).copy()
-        scale = np.where(diagonal > 0, 1.0 / np.sqrt(np.where(diagonal > 0, diagonal, 1.0)), 0.0)
-        scaled = h * scale[:, None] * scale[None, :]
-        eigenvalues, vectors = np.linalg.eigh(scaled)
-        top = eigenvalues[-1] if dimension else 0.0
-        keep = eigenvalues > max(top, 0.0) * dimension * np.finfo(float).eps
-        rank = int(keep.sum())
-        kept = vectors[:, keep] * scale[:, None]
-        inverse = (kept[sub] / eigenvalues[keep]) @ kept[sub].T
-        null = vectors[:, ~keep] * scale[:, None]
+        inverse, rank, null, reason = _dense_pseudo_inverse(equations, free_columns, sub)
         null_space = np.zeros((k, dimension - rank))
-        null_space[chosen_free] = null[sub]
-        reason = (
-            "full rank"
-            if rank == dimension
-            else (
-                f"rank {rank} of {dimension}: {dimension - rank} gauge freedoms (directions of "
-                "unchanged cost); the covariance is the pseudo-inverse in unit-diagonal coordinates"
-            )
-        )
+        null_space[chosen_free] = null
     else:
-        h = equations.sparse(damped=False)[free_columns][:, free_columns].tocsc()
-        try:
-            factor = scipy.sparse.linalg.splu(h, permc_spec="MMD_AT_PLUS_A")
-        except RuntimeError:
+        inverse = _sparse_inverse(equations, free_columns, sub)
+        if inverse is None:
             return Covariance(
-                matrix, tuple(labels), None, dimension, math.nan, null_space, False,
+                matrix, labels, None, dimension, math.nan, null_space, False,
                 "the Gauss-Newton Hessian is singular (gauge freedom?): fix blocks to remove it",
             )  # fmt: skip
-        unit = np.zeros((dimension, len(sub)))
-        unit[sub, np.arange(len(sub))] = 1.0
-        inverse = factor.solve(unit)[sub]
         reason = "sparse factorization (rank not computed)"
     dof_rank = dimension if rank is None else rank
     if residual_variance == "estimate":
         dof = compiled.num_residuals - dof_rank
         if dof <= 0:
             return Covariance(
-                matrix, tuple(labels), rank, dimension, math.nan, null_space, False,
+                matrix, labels, rank, dimension, math.nan, null_space, False,
                 f"cannot estimate the residual variance with {compiled.num_residuals} residuals "
                 f"and {dof_rank} parameters",
             )  # fmt: skip
@@ -797,4 +844,70 @@ def _covariance(result: LeastSquaresResult, blocks, residual_variance) -> Covari
     else:
         sigma2 = check_positive("residual_variance", residual_variance)
     matrix[np.ix_(chosen_free, chosen_free)] = sigma2 * inverse
-    return Covariance(matrix, tuple(labels), rank, dimension, sigma2, null_space, True, reason)
+    return Covariance(matrix, labels, rank, dimension, sigma2, null_space, True, reason)
+
+
+def _covariance_columns(compiled: _Compiled, chosen):
+    """Per chosen coordinate: its label, its column in the system (or -1), unconstrained blocks.
+
+    A coordinate outside the system is fixed, or belongs to a block no residual
+    depends on: that block's name goes into the third list.
+    """
+    problem = compiled.problem
+    layout = {family.name: family for family in compiled.assembly.layout}
+    labels, columns, unconstrained = [], [], []
+    for name, index in chosen:
+        block = problem.blocks[name]
+        for i in index:
+            for e in range(block.tangent_dim):
+                labels.append((name, int(i), e))
+                if name in layout and block.free[i, e]:
+                    columns.append(layout[name].offset + int(i) * block.tangent_dim + e)
+                else:
+                    columns.append(-1)
+                    if not block.fixed[i, e] and name not in layout:
+                        unconstrained.append(name)
+    return labels, np.asarray(columns, dtype=np.int64), unconstrained
+
+
+def _dense_pseudo_inverse(equations: NormalEquations, free_columns, sub):
+    """The pseudo-inverse of the Hessian on the free columns, rows and columns ``sub``.
+
+    Returns the inverse, its rank, the null space's rows ``sub`` and the reason
+    text; computed in unit-diagonal coordinates, so that the rank does not
+    depend on the units of the parameters.
+    """
+    dimension = len(free_columns)
+    h = equations.dense(damped=False)[np.ix_(free_columns, free_columns)]
+    diagonal = np.diag(h).copy()
+    scale = np.where(diagonal > 0, 1.0 / np.sqrt(np.where(diagonal > 0, diagonal, 1.0)), 0.0)
+    scaled = h * scale[:, None] * scale[None, :]
+    eigenvalues, vectors = np.linalg.eigh(scaled)
+    top = eigenvalues[-1] if dimension else 0.0
+    keep = eigenvalues > max(top, 0.0) * dimension * np.finfo(float).eps
+    rank = int(keep.sum())
+    kept = vectors[:, keep] * scale[:, None]
+    inverse = (kept[sub] / eigenvalues[keep]) @ kept[sub].T
+    null = vectors[:, ~keep] * scale[:, None]
+    reason = (
+        "full rank"
+        if rank == dimension
+        else (
+            f"rank {rank} of {dimension}: {dimension - rank} gauge freedoms (directions of "
+            "unchanged cost); the covariance is the pseudo-inverse in unit-diagonal coordinates"
+        )
+    )
+    return inverse, rank, null[sub], reason
+
+
+def _sparse_inverse(equations: NormalEquations, free_columns, sub) -> np.ndarray | None:
+    """Rows and columns ``sub`` of the free Hessian's inverse by SuperLU; None if singular."""
+    dimension = len(free_columns)
+    h = equations.sparse(damped=False)[free_columns][:, free_columns].tocsc()
+    try:
+        factor = scipy.sparse.linalg.splu(h, permc_spec="MMD_AT_PLUS_A")
+    except RuntimeError:
+        return None
+    unit = np.zeros((dimension, len(sub)))
+    unit[sub, np.arange(len(sub))] = 1.0
+    return factor.solve(unit)[sub]

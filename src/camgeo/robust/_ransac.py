@@ -450,6 +450,48 @@ def ransac(
     The algorithm and the choice of early rejection are described in the
     module docstring (:mod:`camgeo.robust._ransac`).
     """
+    threshold, confidence, max_iterations, min_iterations, min_inliers, lo_options = (
+        _check_arguments(
+            estimator,
+            threshold,
+            confidence,
+            max_iterations,
+            min_iterations,
+            min_inliers,
+            lo_threshold_factor,
+            lo_inner_samples,
+        )
+    )
+    search = _Search(
+        estimator,
+        threshold,
+        refine=getattr(estimator, "refine", None) if local_optimization else None,
+        lo_options=lo_options,
+        early_rejection=early_rejection,
+        rng=as_rng(rng),
+    )
+    search.run(confidence, max_iterations, min_iterations)
+    return search.result(
+        confidence,
+        max_iterations,
+        min_iterations,
+        min_inliers=min_inliers,
+        max_log10_nfa=float(max_log10_nfa),
+        require_confidence=require_confidence,
+    )
+
+
+def _check_arguments(
+    estimator,
+    threshold,
+    confidence,
+    max_iterations,
+    min_iterations,
+    min_inliers,
+    lo_threshold_factor,
+    lo_inner_samples,
+):
+    """Refuse bad arguments of :func:`ransac`; the checked values and the LO options."""
     if not isinstance(estimator, Estimator):
         raise TypeError(
             "estimator must have sample_size, num_data, solve(samples) and "
@@ -469,121 +511,194 @@ def ransac(
     if not lo_threshold_factor >= 1.0:
         raise ValueError(f"lo_threshold_factor must be >= 1; got {lo_threshold_factor}")
     lo_options = (lo_threshold_factor, _check_count("lo_inner_samples", lo_inner_samples, 0))
-    rng = as_rng(rng)
-    refine = getattr(estimator, "refine", None) if local_optimization else None
-    t2 = threshold * threshold
-    score = getattr(estimator, "score", None)
-    if score is None:
-        score = functools.partial(_score_from_errors, estimator)
-    chance = getattr(estimator, "chance_inlier_probability", None)
-    p0 = None if chance is None else min(max(float(chance(threshold)), 0.0), 1.0)
+    return threshold, confidence, max_iterations, min_iterations, min_inliers, lo_options
 
-    order = rng.permutation(n)
-    best_model: np.ndarray | None = None
-    best_score = math.inf
-    best_mask = np.zeros(n, dtype=bool)
-    best_count = 0
-    # The most inliers of a hypothesis as the solver returned it: what decides when to run
-    # the local optimization, and the reference of the early rejection (raw hypotheses are
-    # compared with raw hypotheses; a refitted model has more inliers than any of them).
-    best_raw_count = 0
-    lo_mask = None  # the inliers of the last local optimization's result
-    needed = math.inf
-    drawn = num_models = num_degenerate = num_rejected = num_lo = 0
 
-    while drawn < max_iterations and (drawn < min_iterations or drawn < needed):
-        if best_model is None:
-            size = _FIRST_BATCH
-        else:
-            size = min(max(math.ceil(max(needed, min_iterations)) - drawn, _MIN_BATCH), _MAX_BATCH)
-        size = min(size, max_iterations - drawn)
-        samples = draw_samples(rng, n, m, size)
-        drawn += size
-        models, valid = estimator.solve(samples)
-        valid = np.asarray(valid)
-        if valid.dtype != bool:
-            valid = np.arange(models.shape[1]) < valid[:, None]
-        num_degenerate += int(np.count_nonzero(~valid.any(axis=1)))
-        hypotheses = models[valid]
-        num_models += len(hypotheses)
-        if len(hypotheses) == 0:
-            continue
-        if early_rejection:
-            hypotheses, dropped = _bail_out(score, hypotheses, order, best_raw_count, n, t2)
-            num_rejected += dropped
+class _Search:
+    """One LO-MSAC search: the best model so far and the counts of the run."""
+
+    def __init__(self, estimator, threshold, *, refine, lo_options, early_rejection, rng):
+        self.estimator = estimator
+        self.m, self.n = int(estimator.sample_size), int(estimator.num_data)
+        self.threshold = threshold
+        self.t2 = threshold * threshold
+        self.refine = refine
+        self.lo_options = lo_options
+        self.early_rejection = early_rejection
+        self.rng = rng
+        score_fn = getattr(estimator, "score", None)
+        if score_fn is None:
+            score_fn = functools.partial(_score_from_errors, estimator)
+        self.score_fn = score_fn
+        chance = getattr(estimator, "chance_inlier_probability", None)
+        self.p0 = None if chance is None else min(max(float(chance(threshold)), 0.0), 1.0)
+        self.order = rng.permutation(self.n)
+        self.best_model: np.ndarray | None = None
+        self.best_score = math.inf
+        self.best_mask = np.zeros(self.n, dtype=bool)
+        self.best_count = 0
+        # The most inliers of a hypothesis as the solver returned it: what decides when to
+        # run the local optimization, and the reference of the early rejection (raw
+        # hypotheses are compared with raw hypotheses; a refitted model has more inliers
+        # than any of them).
+        self.best_raw_count = 0
+        self.lo_mask = None  # the inliers of the last local optimization's result
+        self.needed = math.inf
+        self.drawn = self.num_models = self.num_degenerate = 0
+        self.num_rejected = self.num_lo = 0
+
+    def run(self, confidence: float, max_iterations: int, min_iterations: int) -> None:
+        """Draw batches of minimal samples until the stopping rule holds."""
+        n, m = self.n, self.m
+        while self.drawn < max_iterations and (
+            self.drawn < min_iterations or self.drawn < self.needed
+        ):
+            if self.best_model is None:
+                size = _FIRST_BATCH
+            else:
+                wanted = math.ceil(max(self.needed, min_iterations)) - self.drawn
+                size = min(max(wanted, _MIN_BATCH), _MAX_BATCH)
+            size = min(size, max_iterations - self.drawn)
+            samples = draw_samples(self.rng, n, m, size)
+            self.drawn += size
+            hypotheses, degenerate = _valid_models(self.estimator, samples)
+            self.num_degenerate += degenerate
+            self.num_models += len(hypotheses)
             if len(hypotheses) == 0:
                 continue
-        counts, scores = score(hypotheses, None, t2)
+            if self.early_rejection:
+                hypotheses, dropped = _bail_out(
+                    self.score_fn, hypotheses, self.order, self.best_raw_count, n, self.t2
+                )
+                self.num_rejected += dropped
+                if len(hypotheses) == 0:
+                    continue
+            if self._consider(hypotheses):
+                self.best_count = int(np.count_nonzero(self.best_mask))
+                self.needed = required_iterations(self.best_count, n, m, confidence)
+
+    def _consider(self, hypotheses: np.ndarray) -> bool:
+        """Score a batch's hypotheses, refit the most promising; whether the best changed."""
+        estimator, t2 = self.estimator, self.t2
+        counts, scores = self.score_fn(hypotheses, None, t2)
         i = int(np.argmin(scores))
         changed = False
-        if scores[i] < best_score:
-            best_model, best_score = hypotheses[i], float(scores[i])
-            best_mask = _inlier_mask(estimator, best_model, t2)
+        if scores[i] < self.best_score:
+            self.best_model, self.best_score = hypotheses[i], float(scores[i])
+            self.best_mask = _inlier_mask(estimator, self.best_model, t2)
             changed = True
         # Local optimization of the hypothesis with the most inliers so far (PoseLib's rule:
         # a refitted best would otherwise shut out every raw hypothesis of a better basin).
         j = int(np.argmax(counts))
-        if refine is not None and counts[j] > best_raw_count:
-            mask_j = best_mask if j == i and changed else _inlier_mask(estimator, hypotheses[j], t2)
-            if not _same_basin(mask_j, lo_mask):
-                # The wide refits and inner samples only for a hypothesis that chance cannot
-                # explain: on data without structure they would fit a model to noise.
-                options = lo_options
-                if options != (1.0, 0) and p0 is not None:
-                    if _log10_nfa(int(counts[j]), n, m, p0, num_models) >= 0.0:
-                        options = (1.0, 0)
-                model, lo_score, mask, improved = _local_optimization(
-                    estimator,
-                    refine,
-                    hypotheses[j],
-                    float(scores[j]),
-                    mask_j,
-                    t2,
-                    options,
-                    rng,
-                    score,
+        if self.refine is not None and counts[j] > self.best_raw_count:
+            if j == i and changed:
+                mask_j = self.best_mask
+            else:
+                mask_j = _inlier_mask(estimator, hypotheses[j], t2)
+            if not _same_basin(mask_j, self.lo_mask):
+                changed |= self._optimize_locally(
+                    hypotheses[j], int(counts[j]), float(scores[j]), mask_j
                 )
-                num_lo += improved
-                lo_mask = mask
-                if lo_score < best_score:
-                    best_model, best_score, best_mask = model, lo_score, mask
-                    changed = True
-        best_raw_count = max(best_raw_count, int(counts[j]))
-        if changed:
-            best_count = int(np.count_nonzero(best_mask))
-            needed = required_iterations(best_count, n, m, confidence)
+        self.best_raw_count = max(self.best_raw_count, int(counts[j]))
+        return changed
 
-    stop_reason = "confidence" if drawn >= needed and drawn >= min_iterations else "max_iterations"
-    reason = _failure(estimator, best_model, best_count, best_raw_count, min_inliers, threshold,
-                      num_models, n, m, float(max_log10_nfa))  # fmt: skip
-    log10_nfa = math.inf if best_model is None else math.nan
-    if best_model is not None and p0 is not None:
-        log10_nfa = _log10_nfa(best_raw_count, n, m, p0, num_models)
-    reached = achieved_confidence(best_count, n, m, drawn) if best_model is not None else 0.0
-    if not reason and require_confidence and reached < confidence:
-        reason = (
-            f"the search stopped at max_iterations={max_iterations} before reaching its "
-            f"confidence: with the best model's {best_count} inliers of {n}, an all-inlier "
-            f"sample was drawn with probability {reached:.3g} (asked: {confidence:g}); "
-            "a better model may exist (raise max_iterations)"
+    def _optimize_locally(self, model, count: int, score: float, mask) -> bool:
+        """The local optimization of ``model``; whether its result became the best."""
+        # The wide refits and inner samples only for a hypothesis that chance cannot
+        # explain: on data without structure they would fit a model to noise.
+        options = self.lo_options
+        if options != (1.0, 0) and self.p0 is not None:
+            if _log10_nfa(count, self.n, self.m, self.p0, self.num_models) >= 0.0:
+                options = (1.0, 0)
+        model, lo_score, lo_mask, improved = _local_optimization(
+            self.estimator,
+            self.refine,
+            model,
+            score,
+            mask,
+            self.t2,
+            options,
+            self.rng,
+            self.score_fn,
         )
-    counts_kw = dict(
-        num_iterations=drawn,
-        num_models=num_models,
-        num_degenerate=num_degenerate,
-        num_rejected=num_rejected,
-        num_local_optimizations=num_lo,
-        stop_reason=stop_reason,
-        log10_nfa=log10_nfa,
-        confidence=reached,
-    )
-    if reason:
+        self.num_lo += improved
+        self.lo_mask = lo_mask
+        if lo_score < self.best_score:
+            self.best_model, self.best_score, self.best_mask = model, lo_score, lo_mask
+            return True
+        return False
+
+    def result(
+        self,
+        confidence: float,
+        max_iterations: int,
+        min_iterations: int,
+        *,
+        min_inliers: int,
+        max_log10_nfa: float,
+        require_confidence: bool,
+    ) -> RansacResult:
+        """The best model, or the reason it is no success, with the counts of the run."""
+        n, m, best_count = self.n, self.m, self.best_count
+        found = self.best_model is not None
+        drawn_enough = self.drawn >= self.needed and self.drawn >= min_iterations
+        stop_reason = "confidence" if drawn_enough else "max_iterations"
+        reason = _failure(
+            self.estimator,
+            self.best_model,
+            best_count,
+            self.best_raw_count,
+            min_inliers,
+            self.threshold,
+            self.num_models,
+            n,
+            m,
+            max_log10_nfa,
+        )
+        log10_nfa = math.inf if not found else math.nan
+        if found and self.p0 is not None:
+            log10_nfa = _log10_nfa(self.best_raw_count, n, m, self.p0, self.num_models)
+        reached = achieved_confidence(best_count, n, m, self.drawn) if found else 0.0
+        if not reason and require_confidence and reached < confidence:
+            reason = (
+                f"the search stopped at max_iterations={max_iterations} before reaching its "
+                f"confidence: with the best model's {best_count} inliers of {n}, an all-inlier "
+                f"sample was drawn with probability {reached:.3g} (asked: {confidence:g}); "
+                "a better model may exist (raise max_iterations)"
+            )
+        counts_kw = dict(
+            num_iterations=self.drawn,
+            num_models=self.num_models,
+            num_degenerate=self.num_degenerate,
+            num_rejected=self.num_rejected,
+            num_local_optimizations=self.num_lo,
+            stop_reason=stop_reason,
+            log10_nfa=log10_nfa,
+            confidence=reached,
+        )
+        if reason:
+            no_inliers = np.zeros(n, dtype=bool)
+            return RansacResult(
+                None, no_inliers, 0, math.inf, success=False, reason=reason, **counts_kw
+            )
         return RansacResult(
-            None, np.zeros(n, dtype=bool), 0, math.inf, success=False, reason=reason, **counts_kw
+            self.best_model,
+            self.best_mask,
+            best_count,
+            self.best_score,
+            success=True,
+            reason="",
+            **counts_kw,
         )
-    return RansacResult(
-        best_model, best_mask, best_count, best_score, success=True, reason="", **counts_kw
-    )
+
+
+def _valid_models(estimator, samples: np.ndarray) -> tuple[np.ndarray, int]:
+    """The models the solver gives for ``samples`` (S, m), and how many samples gave none."""
+    models, valid = estimator.solve(samples)
+    valid = np.asarray(valid)
+    if valid.dtype != bool:
+        valid = np.arange(models.shape[1]) < valid[:, None]
+    return models[valid], int(np.count_nonzero(~valid.any(axis=1)))
 
 
 # Helpers ------------------------------------------------------------------------------------
@@ -617,10 +732,10 @@ def _inlier_mask(estimator, model, t2):
     return estimator.squared_errors(np.asarray(model)[None])[0] < t2
 
 
-def _bail_out(score, hypotheses, order, best_count, n, t2):
+def _bail_out(score_fn, hypotheses, order, best_count, n, t2):
     """Capel's bail-out test at growing checkpoints: the survivors, and how many were dropped.
 
-    ``score`` is the estimator's (see the protocol); ``best_count`` is the inlier count
+    ``score_fn`` is the estimator's ``score`` (see the protocol); ``best_count`` is the inlier count
     of the best hypothesis so far (unrefined).
     """
     count = np.zeros(len(hypotheses), dtype=np.int64)
@@ -629,7 +744,7 @@ def _bail_out(score, hypotheses, order, best_count, n, t2):
     start = 0
     for stop in _checkpoints(best_count / n):
         stop = min(stop, n)
-        block_counts, block_costs = score(hypotheses[alive], order[start:stop], t2)
+        block_counts, block_costs = score_fn(hypotheses[alive], order[start:stop], t2)
         count[alive] += block_counts
         partial[alive] += block_costs
         # The reference ratio: the best model's, or this batch's best on the points so far.
@@ -697,11 +812,7 @@ def _local_optimization(estimator, refine, model, score, mask, t2, options, rng,
         m = estimator.sample_size
         if len(pool) > m:
             samples = pool[draw_samples(rng, len(pool), m, inner)]
-            models, valid = estimator.solve(samples)
-            valid = np.asarray(valid)
-            if valid.dtype != bool:
-                valid = np.arange(models.shape[1]) < valid[:, None]
-            hypotheses = models[valid]
+            hypotheses, _ = _valid_models(estimator, samples)
             if len(hypotheses):
                 _, costs = score_fn(hypotheses, None, t2, score)
                 i = int(np.argmin(costs))

@@ -418,80 +418,16 @@ def write_colmap_model(folder: str | os.PathLike, reconstruction: Reconstruction
         )
     if not root.is_dir():
         raise FileNotFoundError(f"folder must be an existing folder; got {os.fspath(folder)}")
-    names = reconstruction.image_names or tuple(
-        f"image_{i:05d}" for i in range(reconstruction.num_images)
-    )
-    for i, name in enumerate(names):
-        if not name or any(character.isspace() for character in name):
-            raise ValueError(
-                f"image_names[{i}] must be non-empty and without whitespace for COLMAP; "
-                f"got {name!r}"
-            )
-
-    camera_ids: dict[tuple, int] = {}
-    camera_lines, image_camera = [], []
-    for i, camera in enumerate(reconstruction.cameras):
-        if camera.image_size is None:
-            raise ValueError(
-                f"cameras[{i}] must have an image size for COLMAP's cameras.txt "
-                "(WIDTH HEIGHT); got None"
-            )
-        try:
-            model_name, params = colmap_from_model(camera.model)
-        except ValueError as error:
-            raise ValueError(f"cameras[{i}]: {error}") from None
-        key = (model_name, tuple(params), camera.image_size)
-        if key not in camera_ids:
-            camera_ids[key] = len(camera_ids) + 1
-            width, height = camera.image_size
-            camera_lines.append(
-                f"{camera_ids[key]} {model_name} {width} {height} {_numbers(params)}"
-            )
-        image_camera.append(camera_ids[key])
-
+    names = _image_names(reconstruction)
+    camera_lines, image_camera = _camera_lines(reconstruction)
     obs = reconstruction.observations
-    errors, valid = reconstruction.reprojection_errors()
     by_image = np.argsort(obs.image_idx, kind="stable")
     offsets = np.concatenate([[0], np.cumsum(obs.counts_per_image())])
+    # The index of each observation among its image's keypoints (COLMAP's POINT2D_IDX).
     keypoint = np.empty(len(obs), dtype=np.int64)
     keypoint[by_image] = np.arange(len(obs)) - offsets[obs.image_idx[by_image]]
-
-    image_lines = []
-    for i, camera in enumerate(reconstruction.cameras):
-        quat, translation = camera.cam_from_world.to_quat_wxyz()
-        pose = [*_backend.to_numpy(quat).tolist(), *_backend.to_numpy(translation).tolist()]
-        image_lines.append(f"{i + 1} {_numbers(pose)} {image_camera[i]} {names[i]}")
-        rows = by_image[offsets[i] : offsets[i + 1]]
-        keypoints = (obs.pixels[rows] + _HALF_PIXEL).tolist()
-        image_lines.append(
-            " ".join(
-                f"{u!r} {v!r} {j + 1}"
-                for (u, v), j in zip(keypoints, obs.point_idx[rows].tolist(), strict=True)
-            )
-        )
-
-    by_point = np.argsort(obs.point_idx, kind="stable")
-    point_offsets = np.concatenate([[0], np.cumsum(obs.track_lengths())])
-    colors = (
-        reconstruction.point_colors
-        if reconstruction.point_colors is not None
-        else np.zeros((reconstruction.num_points, 3), dtype=np.uint8)
-    )
-    point_lines = []
-    for j, (point, color) in enumerate(
-        zip(reconstruction.points_world.tolist(), colors.tolist(), strict=True)
-    ):
-        rows = by_point[point_offsets[j] : point_offsets[j + 1]]
-        seen = rows[valid[rows]]
-        error = float(np.mean(errors[seen])) if seen.size else -1.0
-        track = " ".join(
-            f"{i + 1} {k}"
-            for i, k in zip(obs.image_idx[rows].tolist(), keypoint[rows].tolist(), strict=True)
-        )
-        point_lines.append(
-            f"{j + 1} {_numbers(point)} {color[0]} {color[1]} {color[2]} {error!r} {track}".rstrip()
-        )
-
+    image_lines = _image_lines(reconstruction, names, image_camera, by_image, offsets)
+    point_lines = _point_lines(reconstruction, keypoint)
     num_images = reconstruction.num_images
     observed = int(np.count_nonzero(obs.track_lengths()))
     files = {
@@ -519,6 +455,96 @@ def write_colmap_model(folder: str | os.PathLike, reconstruction: Reconstruction
     }
     _replace_model(root, {name: "\n".join(lines) + "\n" for name, lines in files.items()})
     return root
+
+
+def _image_names(reconstruction: Reconstruction) -> tuple[str, ...]:
+    """The image names (``image_00000``, ... where there are none), checked for COLMAP."""
+    names = reconstruction.image_names or tuple(
+        f"image_{i:05d}" for i in range(reconstruction.num_images)
+    )
+    for i, name in enumerate(names):
+        if not name or any(character.isspace() for character in name):
+            raise ValueError(
+                f"image_names[{i}] must be non-empty and without whitespace for COLMAP; "
+                f"got {name!r}"
+            )
+    return names
+
+
+def _camera_lines(reconstruction: Reconstruction) -> tuple[list[str], list[int]]:
+    """The lines of cameras.txt (one per distinct camera) and each image's CAMERA_ID."""
+    camera_ids: dict[tuple, int] = {}
+    camera_lines, image_camera = [], []
+    for i, camera in enumerate(reconstruction.cameras):
+        if camera.image_size is None:
+            raise ValueError(
+                f"cameras[{i}] must have an image size for COLMAP's cameras.txt "
+                "(WIDTH HEIGHT); got None"
+            )
+        try:
+            model_name, params = colmap_from_model(camera.model)
+        except ValueError as error:
+            raise ValueError(f"cameras[{i}]: {error}") from None
+        key = (model_name, tuple(params), camera.image_size)
+        if key not in camera_ids:
+            camera_ids[key] = len(camera_ids) + 1
+            width, height = camera.image_size
+            camera_lines.append(
+                f"{camera_ids[key]} {model_name} {width} {height} {_numbers(params)}"
+            )
+        image_camera.append(camera_ids[key])
+    return camera_lines, image_camera
+
+
+def _image_lines(reconstruction, names, image_camera, by_image, offsets) -> list[str]:
+    """The lines of images.txt: per image, its pose and camera, then its keypoints.
+
+    ``by_image`` orders the observations by image; image ``i``'s are
+    ``by_image[offsets[i]:offsets[i + 1]]``.
+    """
+    obs = reconstruction.observations
+    image_lines = []
+    for i, camera in enumerate(reconstruction.cameras):
+        quat, translation = camera.cam_from_world.to_quat_wxyz()
+        pose = [*_backend.to_numpy(quat).tolist(), *_backend.to_numpy(translation).tolist()]
+        image_lines.append(f"{i + 1} {_numbers(pose)} {image_camera[i]} {names[i]}")
+        rows = by_image[offsets[i] : offsets[i + 1]]
+        keypoints = (obs.pixels[rows] + _HALF_PIXEL).tolist()
+        image_lines.append(
+            " ".join(
+                f"{u!r} {v!r} {j + 1}"
+                for (u, v), j in zip(keypoints, obs.point_idx[rows].tolist(), strict=True)
+            )
+        )
+    return image_lines
+
+
+def _point_lines(reconstruction: Reconstruction, keypoint: np.ndarray) -> list[str]:
+    """The lines of points3D.txt; ``keypoint`` (M,) is each observation's POINT2D_IDX."""
+    obs = reconstruction.observations
+    errors, valid = reconstruction.reprojection_errors()
+    by_point = np.argsort(obs.point_idx, kind="stable")
+    point_offsets = np.concatenate([[0], np.cumsum(obs.track_lengths())])
+    colors = (
+        reconstruction.point_colors
+        if reconstruction.point_colors is not None
+        else np.zeros((reconstruction.num_points, 3), dtype=np.uint8)
+    )
+    point_lines = []
+    for j, (point, color) in enumerate(
+        zip(reconstruction.points_world.tolist(), colors.tolist(), strict=True)
+    ):
+        rows = by_point[point_offsets[j] : point_offsets[j + 1]]
+        seen = rows[valid[rows]]
+        error = float(np.mean(errors[seen])) if seen.size else -1.0
+        track = " ".join(
+            f"{i + 1} {k}"
+            for i, k in zip(obs.image_idx[rows].tolist(), keypoint[rows].tolist(), strict=True)
+        )
+        point_lines.append(
+            f"{j + 1} {_numbers(point)} {color[0]} {color[1]} {color[2]} {error!r} {track}".rstrip()
+        )
+    return point_lines
 
 
 def _replace_model(root: Path, texts: dict[str, str]) -> None:

@@ -669,37 +669,16 @@ def calibrate_camera(
         fixed.append("fx")
     num_views = len(points)
     counts = [len(p) for p in points]
-    free_intrinsics = len(names) - len(fixed) - (1 if aspect and "fx" not in fixed else 0)
-    num_unknowns = free_intrinsics + 6 * num_views
-    if 2 * sum(counts) < num_unknowns:
-        return _failed(
-            f"{sum(counts)} corners give {2 * sum(counts)} equations for {num_unknowns} unknowns "
-            f"({free_intrinsics} intrinsics, 6 per view)",
-            names,
-            num_views,
-            fixed,
-            None,
-        )
+    reason = _too_few_corners(counts, names, fixed, aspect)
+    if reason:
+        return _failed(reason, names, num_views, fixed, None)
     params, poses, init, reason = _start(
         cls, nd, has_skew, names, guess_model, fixed, aspect, points, observed, size
     )
     if params is None or poses is None:
         return _failed(reason, names, num_views, fixed, init)
     start_notes = [reason] if reason else []
-    if guess_model is None:
-        defaults = {"cx": (size[0] - 1) / 2, "cy": (size[1] - 1) / 2}
-        for name in fixed:
-            if name in defaults:
-                params[names.index(name)] = defaults[name]
-            elif name not in ("fx", "fy"):
-                params[names.index(name)] = 0.0
-    ratio = None
-    if aspect:
-        ratio = params[0] / params[1] if guess_model is not None else 1.0
-        params[0] = ratio * params[1]
-    mask = np.array([name in fixed for name in names])
-    if aspect:
-        mask[0] = True
+    ratio, mask = _hold_fixed(params, names, fixed, aspect, size, guess_model is not None)
     corners = _Corners(cls, nd, has_skew, points, observed, ratio)
     problem = corners.problem(params, mask, poses, loss, loss_scale)
     solved = solve_least_squares(
@@ -718,49 +697,14 @@ def calibrate_camera(
     squared = np.sum(residuals**2, axis=-1)
     rms = math.sqrt(float(np.mean(squared)))
     per_view = np.array([math.sqrt(float(np.mean(s))) for s in _split(squared, counts)])
-    _, valid = camera.model.project(corners.points_cam(centred_poses), check_finite=False)
-    free = ~mask
-    if problem.groups[0].loss.is_trivial:
-        covariance = _schur_covariance(
-            corners, solved.values["intrinsics"], centred_poses, free, 2.0 * solved.final_cost
-        )
-    else:
-        covariance = solved.covariance("intrinsics", residual_variance="estimate")
-    matrix = np.array(covariance.matrix, dtype=np.float64)
-    if ratio is not None and "fx" not in fixed:
-        matrix[0, :] = ratio * matrix[1, :]
-        matrix[:, 0] = ratio * matrix[:, 1]
+    points_cam = corners.points_cam(centred_poses)
+    _, valid = camera.model.project(points_cam, check_finite=False)
+    covariance, matrix = _intrinsics_covariance(solved, corners, problem, ~mask, ratio, fixed)
     std = np.sqrt(np.maximum(np.diag(matrix), 0.0))
-    success, reason = solved.success, "" if solved.success else solved.reason
-    if rms > _NO_FIT_RMS_PX:
-        success = False
-        reason = (
-            f"the corners found do not fit one camera: RMS {rms:.3g} px is left "
-            f"({solved.reason or 'the refinement converged'}); the target given does not "
-            "match the board in the images (its size miscounted, e.g. a 9x6 board given as "
-            "8x6), the corners were misdetected, or the lens model cannot describe the lens "
-            "(a fisheye needs model='kannala_brandt')"
-        )
-    valid = np.asarray(valid)
-    fold = []
-    if not np.all(valid):
-        fold.append(
-            f"the lens model folds over inside the corners: {int(np.sum(~valid))} of "
-            f"{len(valid)} corners lie beyond the radius where it stops being invertible"
-            + _fold_radius(camera.model)
-            + "; it projects them, but pixels there cannot be undistorted (fit fewer "
-            "coefficients, or fix some)"
-        )
-    fold += _rational_pole(final, names, corners.points_cam(centred_poses))
-    if success and covariance.rank is not None and covariance.num_gauge_freedoms:
-        undetermined = _undetermined(covariance, names)
-        success = False
-        reason = (
-            f"the views do not determine the parameters ({covariance.num_gauge_freedoms} free "
-            f"direction(s), mostly {undetermined}): too few views, identical views, or all "
-            "fronto-parallel; fix some parameters or add views"
-        )
-    warnings = start_notes + fold
+    success, reason = _verdict(solved, rms, covariance, names)
+    warnings = start_notes + _fold_warnings(
+        np.asarray(valid), camera.model, final, names, points_cam
+    )
     warnings += _warnings(per_view, final_poses, observed, size, std, final, names)
     fixed_out = tuple(fixed) + ((_ASPECT,) if aspect else ())
     return CalibrationResult(
@@ -779,6 +723,98 @@ def calibrate_camera(
         init,
         solved,
     )
+
+
+def _too_few_corners(counts: list[int], names, fixed, aspect) -> str:
+    """Why the corners cannot determine the unknowns ("" when they can)."""
+    free_intrinsics = len(names) - len(fixed) - (1 if aspect and "fx" not in fixed else 0)
+    num_unknowns = free_intrinsics + 6 * len(counts)
+    if 2 * sum(counts) >= num_unknowns:
+        return ""
+    return (
+        f"{sum(counts)} corners give {2 * sum(counts)} equations for {num_unknowns} unknowns "
+        f"({free_intrinsics} intrinsics, 6 per view)"
+    )
+
+
+def _hold_fixed(params: np.ndarray, names, fixed, aspect: bool, size, has_guess: bool):
+    """Set the fixed parameters' start values in ``params`` (in place).
+
+    Without a guess a fixed principal point is the image centre and any other
+    fixed parameter but the focal lengths is 0. Returns ``fx / fy`` where the
+    aspect ratio is held (else None) and the mask (P,) of the parameters the
+    optimizer holds.
+    """
+    if not has_guess:
+        defaults = {"cx": (size[0] - 1) / 2, "cy": (size[1] - 1) / 2}
+        for name in fixed:
+            if name in defaults:
+                params[names.index(name)] = defaults[name]
+            elif name not in ("fx", "fy"):
+                params[names.index(name)] = 0.0
+    ratio = None
+    if aspect:
+        ratio = params[0] / params[1] if has_guess else 1.0
+        params[0] = ratio * params[1]
+    mask = np.array([name in fixed for name in names])
+    if aspect:
+        mask[0] = True
+    return ratio, mask
+
+
+def _intrinsics_covariance(solved, corners, problem, free, ratio, fixed):
+    """The intrinsics' covariance (its rank and gauge freedoms) and its (P, P) matrix."""
+    if problem.groups[0].loss.is_trivial:
+        poses = solved.values["cams_from_target"]
+        sum_squares = 2.0 * solved.final_cost
+        covariance = _schur_covariance(
+            corners, solved.values["intrinsics"], poses, free, sum_squares
+        )
+    else:
+        covariance = solved.covariance("intrinsics", residual_variance="estimate")
+    matrix = np.array(covariance.matrix, dtype=np.float64)
+    if ratio is not None and "fx" not in fixed:
+        matrix[0, :] = ratio * matrix[1, :]
+        matrix[:, 0] = ratio * matrix[:, 1]
+    return covariance, matrix
+
+
+def _verdict(solved, rms: float, covariance, names) -> tuple[bool, str]:
+    """``success`` and ``reason``: the optimizer's, unless the corners do not fit one camera or
+    the views leave directions of the parameters free."""
+    success, reason = solved.success, "" if solved.success else solved.reason
+    if rms > _NO_FIT_RMS_PX:
+        success = False
+        reason = (
+            f"the corners found do not fit one camera: RMS {rms:.3g} px is left "
+            f"({solved.reason or 'the refinement converged'}); the target given does not "
+            "match the board in the images (its size miscounted, e.g. a 9x6 board given as "
+            "8x6), the corners were misdetected, or the lens model cannot describe the lens "
+            "(a fisheye needs model='kannala_brandt')"
+        )
+    if success and covariance.rank is not None and covariance.num_gauge_freedoms:
+        undetermined = _undetermined(covariance, names)
+        success = False
+        reason = (
+            f"the views do not determine the parameters ({covariance.num_gauge_freedoms} free "
+            f"direction(s), mostly {undetermined}): too few views, identical views, or all "
+            "fronto-parallel; fix some parameters or add views"
+        )
+    return success, reason
+
+
+def _fold_warnings(valid: np.ndarray, model, params, names, points_cam) -> list[str]:
+    """Warnings where the lens model is not invertible over the corners (``valid`` (N,))."""
+    fold = []
+    if not np.all(valid):
+        fold.append(
+            f"the lens model folds over inside the corners: {int(np.sum(~valid))} of "
+            f"{len(valid)} corners lie beyond the radius where it stops being invertible"
+            + _fold_radius(model)
+            + "; it projects them, but pixels there cannot be undistorted (fit fewer "
+            "coefficients, or fix some)"
+        )
+    return fold + _rational_pole(params, names, points_cam)
 
 
 @dataclass(frozen=True)

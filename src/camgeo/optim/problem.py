@@ -183,12 +183,11 @@ class ResidualGroup:
     Examples
     --------
     >>> import numpy as np
-    >>> t = np.linspace(0.0, 1.0, 5)
-    >>> def line(coeffs):
-    ...     residuals = coeffs[0] * t + coeffs[1] - 2.0 * t
-    ...     return residuals, [np.stack([t, np.ones_like(t)], axis=-1)]
-    >>> ResidualGroup("line", line, ["coeffs"])
-    ResidualGroup('line', blocks=['coeffs'], loss=TrivialLoss(scale=1))
+    >>> samples = np.array([1.0, 2.0, 6.0])
+    >>> def offsets(mean):  # residuals (3,), d residuals / d mean (3, 1)
+    ...     return mean - samples, [np.ones((3, 1))]
+    >>> ResidualGroup("offsets", offsets, ["mean"], loss="huber")
+    ResidualGroup('offsets', blocks=['mean'], loss=HuberLoss(scale=1))
     """
 
     __slots__ = ("name", "function", "blocks", "indices", "loss", "weights")

@@ -7,24 +7,18 @@ import importlib
 import warnings
 
 _MOVED_TO = "camgeo.testing.optim_problems"
-# what the old module held
-_MOVED_NAMES = [
-    "SampleProblem",
-    "ScipyFunctions",
-    "scipy_functions",
-    "curve_fit",
-    "calibration_like",
-    "bundle_adjustment_like",
-    "project_brown_conrady",
-]
 
 
 def __getattr__(name: str):
+    # pytest and doctest probe for dunder names: no import and no warning for them
+    if name.startswith("__"):
+        raise AttributeError(name)
     # the new home sits in testing/, above this layer (docs/architecture.md): looked up by
     # name on first use, so that importing this module loads nothing above it
-    if name not in _MOVED_NAMES:  # pytest and doctest probe for other names: no warning for them
+    moved = importlib.import_module(_MOVED_TO)
+    if name not in moved.__all__:  # the old module held what the new one exports
         raise AttributeError(name)
     warnings.warn(
         f"camgeo.optim.synthetic is deprecated; use {_MOVED_TO}", DeprecationWarning, stacklevel=2
     )
-    return getattr(importlib.import_module(_MOVED_TO), name)
+    return getattr(moved, name)

@@ -107,19 +107,28 @@ def random_pinhole_model(
     names = PinholeModel.param_names_for(num_distortion, skew=skew)[(5 if skew else 4) :]
     # The lens must be invertible on this grid (every 1/24 of the image, margin included).
     border = image_grid(image_size, max(width, height) / 24, margin=margin * max(width, height))
-    for _ in range(1000):
+
+    def draw() -> PinholeModel:
         fx = rng.uniform(0.6, 1.4) * width
         fy = fx * rng.uniform(0.97, 1.03)
         cx = (width - 1) / 2 + rng.uniform(-0.03, 0.03) * width
         cy = (height - 1) / 2 + rng.uniform(-0.03, 0.03) * height
         coefficients = [rng.uniform(*_RANGES[name]) for name in names]
-        model = PinholeModel.from_intrinsics(
+        return PinholeModel.from_intrinsics(
             fx, fy, cx, cy, coefficients, skew=rng.uniform(-2.0, 2.0) if skew else None
         )
+
+    return _first_covering(draw, border, "invertible lens"), (width, height)
+
+
+def _first_covering(draw, border: np.ndarray, what: str):
+    """The first of up to 1000 models ``draw()`` that unprojects every pixel of ``border``."""
+    for _ in range(1000):
+        model = draw()
         _, valid = model.unproject(border)
         if valid.all():
-            return model, (width, height)
-    raise RuntimeError("no invertible lens in 1000 draws")  # pragma: no cover
+            return model
+    raise RuntimeError(f"no {what} in 1000 draws")  # pragma: no cover
 
 
 def strong_rational_lens() -> tuple[PinholeModel, tuple[int, int]]:
@@ -227,19 +236,18 @@ def random_fisheye_model(
     rng = as_rng(rng)
     width, height = image_size
     border = image_grid(image_size, max(width, height) / 24)
-    for _ in range(1000):
+
+    def draw() -> KannalaBrandtModel:
         fx = (width / 2) / np.radians(rng.uniform(75.0, 110.0))
         fy = fx * rng.uniform(0.99, 1.01)
         cx = (width - 1) / 2 + rng.uniform(-0.02, 0.02) * width
         cy = (height - 1) / 2 + rng.uniform(-0.02, 0.02) * height
         k = [rng.uniform(*_FISHEYE_RANGES[name]) for name in ("k1", "k2", "k3", "k4")]
-        model = KannalaBrandtModel.from_intrinsics(
+        return KannalaBrandtModel.from_intrinsics(
             fx, fy, cx, cy, k, skew=rng.uniform(-2.0, 2.0) if skew else None
         )
-        _, valid = model.unproject(border)
-        if valid.all():
-            return model, (width, height)
-    raise RuntimeError("no fisheye lens covering its image in 1000 draws")  # pragma: no cover
+
+    return _first_covering(draw, border, "fisheye lens covering its image"), (width, height)
 
 
 def example_fisheye_lens():

@@ -69,6 +69,15 @@ def outlier_margin_px(noise_px: float) -> float:
     return max(8.0 * noise_px, 4.0)
 
 
+def _problem_repr(problem) -> str:
+    """The repr of a problem with ``inlier_mask``, ``noise_px`` and ``degeneracy``."""
+    return (
+        f"{type(problem).__name__}({len(problem.inlier_mask)} correspondences, "
+        f"{int(problem.inlier_mask.sum())} inliers, noise {problem.noise_px:g} px, "
+        f"degeneracy={problem.degeneracy!r})"
+    )
+
+
 @dataclass(frozen=True, repr=False)
 class TwoViewProblem:
     """Correspondences between two views of one camera, with the truth.
@@ -101,12 +110,7 @@ class TwoViewProblem:
     noise_px: float
     degeneracy: str
 
-    def __repr__(self) -> str:
-        return (
-            f"TwoViewProblem({len(self.inlier_mask)} correspondences, "
-            f"{int(self.inlier_mask.sum())} inliers, noise {self.noise_px:g} px, "
-            f"degeneracy={self.degeneracy!r})"
-        )
+    __repr__ = _problem_repr
 
 
 @dataclass(frozen=True, repr=False)
@@ -135,12 +139,7 @@ class PnPProblem:
     noise_px: float
     degeneracy: str
 
-    def __repr__(self) -> str:
-        return (
-            f"PnPProblem({len(self.inlier_mask)} correspondences, "
-            f"{int(self.inlier_mask.sum())} inliers, noise {self.noise_px:g} px, "
-            f"degeneracy={self.degeneracy!r})"
-        )
+    __repr__ = _problem_repr
 
 
 def _options(num_points, outlier_ratio, noise_px, image_size, focal_px):
@@ -329,18 +328,11 @@ def make_pnp_problem(
 
     Parameters
     ----------
-    rng : numpy.random.Generator, int or None
-    num_points : int
-        The number of correspondences N, >= 1.
-    outlier_ratio : float
-        The fraction of them that are outliers, in [0, 1).
-    noise_px : float
-        The standard deviation of the inliers' noise per pixel coordinate, >= 0.
+    rng, num_points, outlier_ratio, noise_px, image_size, focal_px
+        As for :func:`make_two_view_problem`.
     degeneracy : {"none", "planar", "duplicates"}
         See the module docstring (``"pure_rotation"`` and ``"tiny_baseline"``
         are two-view notions).
-    image_size : (int, int)
-    focal_px : float
 
     Returns
     -------

@@ -460,14 +460,22 @@ def solve_least_squares(
         message names the group and the shape expected), or for bad options.
     """
     start_time = time.perf_counter()
-    damping = _check_options(
-        problem,
-        max_iterations,
-        function_tolerance,
-        gradient_tolerance,
-        parameter_tolerance,
-        initial_damping,
-    )
+    if not isinstance(problem, Problem):
+        raise TypeError(f"problem must be a Problem; got {type(problem).__name__}")
+    if (
+        isinstance(max_iterations, bool)
+        or not isinstance(max_iterations, int)
+        or max_iterations < 0
+    ):
+        raise ValueError(f"max_iterations must be an int >= 0; got {max_iterations!r}")
+    for name, value in (
+        ("function_tolerance", function_tolerance),
+        ("gradient_tolerance", gradient_tolerance),
+        ("parameter_tolerance", parameter_tolerance),
+    ):
+        if value != 0:
+            check_positive(name, value)
+    damping = check_positive("initial_damping", initial_damping)
     report, bar = _progress_printer(progress, max_iterations)
 
     values = dict(problem.values)
@@ -494,33 +502,6 @@ def solve_least_squares(
         if bar is not None:
             bar.close()
     return run.result(termination, detail, initial_cost=cost, start_time=start_time)
-
-
-def _check_options(
-    problem,
-    max_iterations,
-    function_tolerance,
-    gradient_tolerance,
-    parameter_tolerance,
-    initial_damping,
-) -> float:
-    """Refuse bad arguments of :func:`solve_least_squares`; the initial damping."""
-    if not isinstance(problem, Problem):
-        raise TypeError(f"problem must be a Problem; got {type(problem).__name__}")
-    if (
-        isinstance(max_iterations, bool)
-        or not isinstance(max_iterations, int)
-        or max_iterations < 0
-    ):
-        raise ValueError(f"max_iterations must be an int >= 0; got {max_iterations!r}")
-    for name, value in (
-        ("function_tolerance", function_tolerance),
-        ("gradient_tolerance", gradient_tolerance),
-        ("parameter_tolerance", parameter_tolerance),
-    ):
-        if value != 0:
-            check_positive(name, value)
-    return check_positive("initial_damping", initial_damping)
 
 
 @dataclass(frozen=True)

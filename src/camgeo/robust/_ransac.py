@@ -450,48 +450,6 @@ def ransac(
     The algorithm and the choice of early rejection are described in the
     module docstring (:mod:`camgeo.robust._ransac`).
     """
-    threshold, confidence, max_iterations, min_iterations, min_inliers, lo_options = (
-        _check_arguments(
-            estimator,
-            threshold,
-            confidence,
-            max_iterations,
-            min_iterations,
-            min_inliers,
-            lo_threshold_factor,
-            lo_inner_samples,
-        )
-    )
-    search = _Search(
-        estimator,
-        threshold,
-        refine=getattr(estimator, "refine", None) if local_optimization else None,
-        lo_options=lo_options,
-        early_rejection=early_rejection,
-        rng=as_rng(rng),
-    )
-    search.run(confidence, max_iterations, min_iterations)
-    return search.result(
-        confidence,
-        max_iterations,
-        min_iterations,
-        min_inliers=min_inliers,
-        max_log10_nfa=float(max_log10_nfa),
-        require_confidence=require_confidence,
-    )
-
-
-def _check_arguments(
-    estimator,
-    threshold,
-    confidence,
-    max_iterations,
-    min_iterations,
-    min_inliers,
-    lo_threshold_factor,
-    lo_inner_samples,
-):
-    """Refuse bad arguments of :func:`ransac`; the checked values and the LO options."""
     if not isinstance(estimator, Estimator):
         raise TypeError(
             "estimator must have sample_size, num_data, solve(samples) and "
@@ -511,7 +469,23 @@ def _check_arguments(
     if not lo_threshold_factor >= 1.0:
         raise ValueError(f"lo_threshold_factor must be >= 1; got {lo_threshold_factor}")
     lo_options = (lo_threshold_factor, _check_count("lo_inner_samples", lo_inner_samples, 0))
-    return threshold, confidence, max_iterations, min_iterations, min_inliers, lo_options
+    search = _Search(
+        estimator,
+        threshold,
+        refine=getattr(estimator, "refine", None) if local_optimization else None,
+        lo_options=lo_options,
+        early_rejection=early_rejection,
+        rng=as_rng(rng),
+    )
+    search.run(confidence, max_iterations, min_iterations)
+    return search.result(
+        confidence,
+        max_iterations,
+        min_iterations,
+        min_inliers=min_inliers,
+        max_log10_nfa=float(max_log10_nfa),
+        require_confidence=require_confidence,
+    )
 
 
 class _Search:

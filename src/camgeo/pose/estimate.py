@@ -129,7 +129,7 @@ class CameraPoseResult:
         )
 
 
-def find_camera_pose(
+def find_camera_pose(  # noqa: C901
     points_world: Any,
     pixels: Any,
     camera: Camera | CameraModel,

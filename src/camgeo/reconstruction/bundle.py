@@ -454,7 +454,7 @@ def _project_all(structures, models_params, rotations, translations, points, cam
 # The public function ----------------------------------------------------------------
 
 
-def bundle_adjust(
+def bundle_adjust(  # noqa: C901
     cameras: Any,
     points_world: Any,
     observations: Observations,

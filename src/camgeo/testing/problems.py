@@ -328,11 +328,18 @@ def make_pnp_problem(
 
     Parameters
     ----------
-    rng, num_points, outlier_ratio, noise_px, image_size, focal_px
-        As for :func:`make_two_view_problem`.
+    rng : numpy.random.Generator, int or None
+    num_points : int
+        The number of correspondences N, >= 1.
+    outlier_ratio : float
+        The fraction of them that are outliers, in [0, 1).
+    noise_px : float
+        The standard deviation of the inliers' noise per pixel coordinate, >= 0.
     degeneracy : {"none", "planar", "duplicates"}
         See the module docstring (``"pure_rotation"`` and ``"tiny_baseline"``
         are two-view notions).
+    image_size : (int, int)
+    focal_px : float
 
     Returns
     -------

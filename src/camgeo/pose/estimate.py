@@ -122,7 +122,7 @@ class CameraPoseResult(Result):
         )
 
 
-def find_camera_pose(
+def find_camera_pose(  # noqa: C901
     points_world: Any,
     pixels: Any,
     camera: Camera | CameraModel,

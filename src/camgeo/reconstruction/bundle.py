@@ -169,7 +169,7 @@ class BundleAdjustmentResult(Result):
 # The public function ----------------------------------------------------------------
 
 
-def bundle_adjust(  # noqa: C901
+def bundle_adjust(
     cameras: Any,
     points_world: Any,
     observations: Observations,

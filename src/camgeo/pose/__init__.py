@@ -4,7 +4,7 @@ Not here: the generic RANSAC loop (``camgeo.robust``), least squares (``camgeo.o
 """
 
 from camgeo.pose.estimate import METHODS, CameraPoseResult, find_camera_pose
-from camgeo.pose.ransac import AbsolutePoseEstimator
+from camgeo.pose.estimators import AbsolutePoseEstimator
 from camgeo.pose.refine import PoseRefinement, refine_camera_pose
 from camgeo.pose.solvers import (
     PnPResult,

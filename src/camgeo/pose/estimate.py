@@ -34,7 +34,7 @@ from camgeo._validation import (
 from camgeo.camera.camera import Camera
 from camgeo.camera.model import CameraModel
 from camgeo.lie.se3 import Pose
-from camgeo.pose.ransac import AbsolutePoseEstimator
+from camgeo.pose.estimators import AbsolutePoseEstimator
 from camgeo.pose.refine import refine_camera_pose
 from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
 from camgeo.pose.solvers._common import plane_frame, shape_of

@@ -1,4 +1,4 @@
-"""The absolute-pose estimator in the RANSAC engine: residuals in pixels, refits, outliers."""
+"""The absolute-pose estimator (`camgeo.pose.estimators`) in the RANSAC engine: pixels, refits."""
 
 from __future__ import annotations
 
@@ -156,3 +156,4 @@ def test_estimator_rejects_bad_input():
         AbsolutePoseEstimator(
             np.ones((4, 3)), np.zeros((4, 3)), pixels_per_tangent=np.zeros((3, 2, 2))
         )
+

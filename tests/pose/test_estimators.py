@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from camgeo import Pose, create_camera
-from camgeo.pose import AbsolutePoseEstimator
+from camgeo.pose import AbsolutePoseEstimator, estimators
 from camgeo.robust import Estimator, ransac
 from camgeo.testing import make_scene
 from camgeo.testing.cameras import random_pinhole_model
@@ -157,3 +157,13 @@ def test_estimator_rejects_bad_input():
             np.ones((4, 3)), np.zeros((4, 3)), pixels_per_tangent=np.zeros((3, 2, 2))
         )
 
+
+def test_the_old_module_name_warns_and_gives_the_same_class():
+    """Issue 15: ``pose/ransac.py`` became ``pose/estimators.py``; the old name stays a release."""
+    import camgeo.pose.ransac as old  # the deprecated alias is what this test is about
+
+    with pytest.warns(DeprecationWarning, match="camgeo.pose.estimators"):
+        estimator_class = old.AbsolutePoseEstimator
+    assert estimator_class is estimators.AbsolutePoseEstimator is AbsolutePoseEstimator
+    with pytest.raises(AttributeError):
+        old.not_a_name  # noqa: B018

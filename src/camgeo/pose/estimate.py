@@ -222,6 +222,43 @@ def find_camera_pose(
     check_choice("method", method, tuple(METHODS))
     threshold_px = check_positive("threshold_px", threshold_px)
     confidence = check_open_interval("confidence", confidence, 0.0, 1.0)
+    model, image_size = _camera_model(camera)
+    points, pixels = _correspondences(points_world, pixels, model, method, check_finite)
+    if method == "ippe_square":
+        square_length = _square_length(square_length, len(points))
+    problem = _problem(points, pixels, model, threshold_px, method, check_finite)
+    if isinstance(problem, str):
+        return _failure(len(points), problem, method)
+    start, inliers, used, ransac_result = _initial_pose(
+        problem, method, square_length, confidence, max_iterations, rng
+    )
+    if not start.success:
+        return _failure(problem.n, start.reason, used, ransac_result)
+    seeds = _seeds(problem, start, inliers, used)
+    poses, errors, covariances = _refined(problem, seeds, inliers, refine, loss)
+    return _report(problem, image_size, poses, errors, covariances, used, ransac_result)
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The checked data of one call: correspondences, their rays, the shape of the points."""
+
+    points: np.ndarray  # (N, 3) world points
+    pixels: np.ndarray  # (N, 2)
+    model: CameraModel
+    threshold_px: float
+    rays: np.ndarray  # (N, 3) unprojected pixels (meaningless where not valid)
+    valid: np.ndarray  # (N,) bool: the pixel could be unprojected
+    planar: bool
+    groups: np.ndarray  # (N,) int, equal for repeated world points (_distinct_groups)
+
+    @property
+    def n(self) -> int:
+        return len(self.points)
+
+
+def _camera_model(camera) -> tuple[CameraModel, Any]:
+    """The unbatched model and image size (None for a bare model) of a Camera or CameraModel."""
     if isinstance(camera, Camera):
         model, image_size = camera.model, camera.image_size
     elif isinstance(camera, CameraModel):
@@ -230,6 +267,11 @@ def find_camera_pose(
         raise TypeError(f"camera must be a Camera or a CameraModel; got {type(camera).__name__}")
     if model.shape:
         raise ValueError(f"camera must be unbatched; got a model of batch shape {model.shape}")
+    return model, image_size
+
+
+def _correspondences(points_world, pixels, model, method, check_finite):
+    """Points (N, 3) and pixels (N, 2) as float64, N checked against what ``method`` needs."""
     _, (points, pixels), sizes = as_float_arrays(
         {"points_world": (points_world, "(N, 3)"), "pixels": (pixels, "(N, 2)")},
         check_finite=check_finite,
@@ -242,106 +284,119 @@ def find_camera_pose(
     minimum = METHODS[method]
     if n < minimum:
         raise ValueError(f"{method} needs at least {minimum} correspondences; got {n}")
-    if method == "ippe_square":
-        if square_length is None:
-            raise ValueError("square_length must be given for method='ippe_square'; got None")
-        if n != 4:
-            raise ValueError(f"ippe_square needs exactly 4 correspondences; got {n}")
-        square_length = check_positive("square_length", square_length)
+    return points, pixels
 
-    def failure(reason, used_method, ransac_result=None, log10_nfa=float("nan"), conf=0.0):
-        if ransac_result is not None:
-            log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
-        return CameraPoseResult(
-            None,
-            None,
-            np.zeros(n, dtype=bool),
-            float("nan"),
-            np.full((6, 6), np.nan),
-            used_method,
-            False,
-            reason,
-            ransac=ransac_result,
-            log10_nfa=log10_nfa,
-            confidence=conf,
-        )
 
+def _square_length(square_length, n) -> float:
+    """The checked side of the square marker of ``method="ippe_square"``."""
+    if square_length is None:
+        raise ValueError("square_length must be given for method='ippe_square'; got None")
+    if n != 4:
+        raise ValueError(f"ippe_square needs exactly 4 correspondences; got {n}")
+    return check_positive("square_length", square_length)
+
+
+def _failure(n, reason, method, ransac_result=None, log10_nfa=float("nan"), confidence=0.0):
+    """A CameraPoseResult with ``success=False`` (the robust stage's NFA and confidence, if any)."""
+    if ransac_result is not None:
+        log10_nfa, confidence = ransac_result.log10_nfa, ransac_result.confidence
+    return CameraPoseResult(
+        None,
+        None,
+        np.zeros(n, dtype=bool),
+        float("nan"),
+        np.full((6, 6), np.nan),
+        method,
+        False,
+        reason,
+        ransac=ransac_result,
+        log10_nfa=log10_nfa,
+        confidence=confidence,
+    )
+
+
+def _problem(points, pixels, model, threshold_px, method, check_finite) -> _Problem | str:
+    """The rays and the shape of the points, or the reason (str) the data admit no pose."""
+    n = len(points)
     if not check_finite:
         # The check was skipped for speed, but a NaN must not reach the solvers' SVDs
         # (LinAlgError): it is reported as a failure, which costs one pass over the data.
         finite = np.isfinite(points).all(axis=1) & np.isfinite(pixels).all(axis=1)
         if not finite.all():
-            return failure(
+            return (
                 f"{int((~finite).sum())} of {n} correspondences hold NaN or infinite values "
-                "(check_finite=False skipped the check that refuses them)",
-                method,
+                "(check_finite=False skipped the check that refuses them)"
             )
         if not np.isfinite(_backend.to_numpy(model.params)).all():
-            return failure("the camera's parameters hold NaN or infinite values", method)
+            return "the camera's parameters hold NaN or infinite values"
     rays, valid = model.unproject(pixels, check_finite=False)
     rays, valid = _backend.to_numpy(rays).astype(np.float64), _backend.to_numpy(valid)
     if not np.all(valid) and method not in ("auto", "p3p_ransac"):
-        return failure(
-            f"{int((~valid).sum())} pixels lie where the camera model cannot unproject them",
-            method,
-        )
+        return f"{int((~valid).sum())} pixels lie where the camera model cannot unproject them"
     _, _, spreads = plane_frame(points)
     shape = shape_of(points, spreads)
     if shape in ("coincident", "collinear"):
-        return failure(f"the world points are {shape}: the pose is not determined", method)
-    planar = shape == "planar"
+        return f"the world points are {shape}: the pose is not determined"
     groups = _distinct_groups(points)
     num_distinct = int(groups.max()) + 1
     if num_distinct < _MIN_DISTINCT:
-        return failure(
+        return (
             f"only {num_distinct} distinct world points among {n} correspondences (the others "
             "repeat them): "
-            f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses",
-            method,
+            f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses"
         )
+    return _Problem(points, pixels, model, threshold_px, rays, valid, shape == "planar", groups)
 
-    ransac_result = None
-    used = method
-    if method == "p3p_ransac" or method == "auto":
-        direct = None
-        if method == "auto" and np.all(valid):
-            direct = (ippe if planar else epnp)(rays, points, check_finite=False)
-            if direct.success:
-                errors = _pixel_errors(model, direct.cam_from_world, points, pixels)
-                if np.all(errors < threshold_px):
-                    used = "ippe" if planar else "epnp"
-                    inliers = np.ones(n, dtype=bool)
-                    start = direct
-        if used in ("auto", "p3p_ransac"):
-            used = "p3p_ransac"
-            estimator = AbsolutePoseEstimator.from_camera(points, pixels, model, check_finite=False)
-            ransac_result = ransac(
-                estimator,
-                threshold_px,
-                confidence=confidence,
-                max_iterations=max_iterations,
-                max_log10_nfa=ESTIMATOR_MAX_LOG10_NFA,
-                rng=rng,
-            )
-            if not ransac_result.success:
-                return failure(ransac_result.reason, used, ransac_result)
-            inliers = ransac_result.inlier_mask
-            start = PnPResult(estimator.pose(ransac_result.model), True)
-    else:
-        solver = {"epnp": epnp, "ippe": ippe, "dlt": dlt}.get(method)
-        if method == "ippe_square":
-            start = ippe_square(rays, square_length, check_finite=False)
-        else:
-            start = solver(rays, points, check_finite=False)
-        inliers = np.ones(n, dtype=bool)
-    if not start.success:
-        return failure(start.reason, used, ransac_result)
 
-    # Planar targets: both IPPE candidates from the inliers, whatever found the pose.
+def _initial_pose(problem, method, square_length, confidence, max_iterations, rng):
+    """The method choice: ``(start, inliers, used method, RansacResult or None)``.
+
+    ``"auto"`` keeps the direct fit (IPPE or EPnP) when it leaves every correspondence
+    within ``threshold_px``, and runs P3P RANSAC otherwise; ``start`` is a PnPResult.
+    """
+    rays, points, n = problem.rays, problem.points, problem.n
+    if method == "ippe_square":
+        return ippe_square(rays, square_length, check_finite=False), np.ones(n, bool), method, None
+    if method in ("epnp", "ippe", "dlt"):
+        solver = {"epnp": epnp, "ippe": ippe, "dlt": dlt}[method]
+        return solver(rays, points, check_finite=False), np.ones(n, dtype=bool), method, None
+    if method == "auto" and np.all(problem.valid):
+        direct = (ippe if problem.planar else epnp)(rays, points, check_finite=False)
+        if direct.success:
+            errors = _pixel_errors(problem.model, direct.cam_from_world, points, problem.pixels)
+            if np.all(errors < problem.threshold_px):
+                used = "ippe" if problem.planar else "epnp"
+                return direct, np.ones(n, dtype=bool), used, None
+    start, ransac_result = _ransac_pose(problem, confidence, max_iterations, rng)
+    return start, ransac_result.inlier_mask, "p3p_ransac", ransac_result
+
+
+def _ransac_pose(problem, confidence, max_iterations, rng) -> tuple[PnPResult, RansacResult]:
+    """The robust estimation: P3P RANSAC with pixel residuals through the camera model."""
+    estimator = AbsolutePoseEstimator.from_camera(
+        problem.points, problem.pixels, problem.model, check_finite=False
+    )
+    ransac_result = ransac(
+        estimator,
+        problem.threshold_px,
+        confidence=confidence,
+        max_iterations=max_iterations,
+        max_log10_nfa=ESTIMATOR_MAX_LOG10_NFA,
+        rng=rng,
+    )
+    if not ransac_result.success:
+        return PnPResult(None, False, ransac_result.reason), ransac_result
+    return PnPResult(estimator.pose(ransac_result.model), True), ransac_result
+
+
+def _seeds(problem, start, inliers, used) -> list[Pose]:
+    """The poses to refine: the start, and for a planar target the IPPE flip candidate."""
     seeds = [start.cam_from_world]
-    if planar and int(inliers.sum()) >= 4:
+    if problem.planar and int(inliers.sum()) >= 4:
         planar_result = (
-            start if start.candidates else ippe(rays[inliers], points[inliers], check_finite=False)
+            start
+            if start.candidates
+            else ippe(problem.rays[inliers], problem.points[inliers], check_finite=False)
         )
         if planar_result.success and len(planar_result.candidates) == 2:
             best, other = planar_result.candidates
@@ -352,7 +407,12 @@ def find_camera_pose(
                 else best
             )
             seeds = [start.cam_from_world, flip]
+    return seeds
 
+
+def _refined(problem, seeds, inliers, refine, loss):
+    """The refinement: each seed's pose, RMS error over the inliers (px) and covariance."""
+    points, pixels, model = problem.points, problem.pixels, problem.model
     poses, errors, covariances = [], [], []
     for k, seed in enumerate(seeds):
         if refine:
@@ -363,7 +423,7 @@ def find_camera_pose(
                 seed,
                 mask=inliers,
                 loss=loss,
-                loss_scale_px=threshold_px / 2.0,
+                loss_scale_px=problem.threshold_px / 2.0,
                 check_finite=False,
             )
             pose, covariance = refined.cam_from_world, refined.covariance
@@ -376,15 +436,20 @@ def find_camera_pose(
         poses.append(pose)
         covariances.append(covariance)
         errors.append(_rms(_pixel_errors(model, pose, points, pixels)[inliers]))
+    return poses, errors, covariances
+
+
+def _report(problem, image_size, poses, errors, covariances, used, ransac_result):
+    """The best pose's result, or a failure when its inliers are too few or what chance gives."""
+    n, pixels, model, threshold_px = problem.n, problem.pixels, problem.model, problem.threshold_px
     order = sorted(range(len(poses)), key=lambda i: errors[i])
     best = order[0]
     cam_from_world = poses[best]
-    pixel_errors = _pixel_errors(model, cam_from_world, points, pixels)
+    pixel_errors = _pixel_errors(model, cam_from_world, problem.points, pixels)
     inlier_mask = pixel_errors < threshold_px
     if not np.isfinite(pixel_errors).any():
-        return failure(
-            "every point lies behind the camera under the best pose", used, ransac_result
-        )
+        reason = "every point lies behind the camera under the best pose"
+        return _failure(n, reason, used, ransac_result)
     if ransac_result is not None:
         log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
     else:
@@ -394,25 +459,19 @@ def find_camera_pose(
         count = int(np.count_nonzero(inlier_mask))
         log10_nfa = _log10_nfa(count, n, 3, p0, 1) if count >= 3 else float("inf")
         conf = 1.0
-    distinct_inliers = len(np.unique(groups[inlier_mask]))
+    distinct_inliers = len(np.unique(problem.groups[inlier_mask]))
     if distinct_inliers < _MIN_DISTINCT:
-        return failure(
+        reason = (
             f"{distinct_inliers} distinct world points lie within threshold_px={threshold_px:g} "
-            f"of the best pose; at least {_MIN_DISTINCT} are needed",
-            used,
-            ransac_result,
-            log10_nfa,
-            conf,
+            f"of the best pose; at least {_MIN_DISTINCT} are needed"
         )
+        return _failure(n, reason, used, ransac_result, log10_nfa, conf)
     if not log10_nfa <= ESTIMATOR_MAX_LOG10_NFA:
-        return failure(
+        reason = (
             f"the {int(np.count_nonzero(inlier_mask))} inliers of {n} are what chance gives "
-            f"(log10 NFA = {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})",
-            used,
-            ransac_result,
-            log10_nfa,
-            conf,
+            f"(log10 NFA = {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
         )
+        return _failure(n, reason, used, ransac_result, log10_nfa, conf)
     candidates, candidate_errors = (), ()
     if len(poses) == 2:
         candidates = tuple(poses[i] for i in order)

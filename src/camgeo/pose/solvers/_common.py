@@ -148,6 +148,22 @@ def check_correspondences(
     return rays / norms[..., None], points
 
 
+def check_points_and_shape(
+    solver: str, rays_cam: Any, points_world: Any, *, minimum: int, check_finite: bool
+):
+    """The input checks of a non-minimal solver, then the principal frame of the world points.
+
+    Returns unit ``rays (N, 3)``, ``points (N, 3)``, ``frame = (centre, axes, spreads)``
+    of :func:`plane_frame` and the ``shape`` of :func:`shape_of` ("coincident",
+    "collinear", "planar" or "general"); raises as :func:`check_correspondences`.
+    """
+    rays, points = check_correspondences(
+        solver, rays_cam, points_world, minimum=minimum, check_finite=check_finite
+    )
+    frame = plane_frame(points)
+    return rays, points, frame, shape_of(points, frame[2])
+
+
 def tangent_bases(rays: np.ndarray) -> np.ndarray:
     """Two unit vectors orthogonal to each unit ray and to each other, shape (..., N, 2, 3).
 

@@ -34,9 +34,7 @@ import numpy as np
 from camgeo.pose.solvers._common import (
     PnPResult,
     candidate_result,
-    check_correspondences,
-    plane_frame,
-    shape_of,
+    check_points_and_shape,
     tangent_bases,
 )
 
@@ -83,11 +81,9 @@ def dlt(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPRe
     >>> result.success, bool(result.cam_from_world.rotation_angle_to(cam_from_world) < 1e-10)
     (True, True)
     """
-    rays, points = check_correspondences(
+    rays, points, _, shape = check_points_and_shape(
         "dlt", rays_cam, points_world, minimum=6, check_finite=check_finite
     )
-    _, _, spreads = plane_frame(points)
-    shape = shape_of(points, spreads)
     if shape != "general":
         what = "coplanar (use ippe or epnp)" if shape == "planar" else shape
         return PnPResult(None, False, f"the world points are {what}: the DLT needs depth")

@@ -41,9 +41,7 @@ import numpy as np
 from camgeo.pose.solvers._common import (
     PnPResult,
     candidate_result,
-    check_correspondences,
-    plane_frame,
-    shape_of,
+    check_points_and_shape,
     tangent_bases,
 )
 
@@ -95,11 +93,9 @@ def epnp(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPR
     >>> result.success, bool(result.cam_from_world.rotation_angle_to(cam_from_world) < 1e-10)
     (True, True)
     """
-    rays, points = check_correspondences(
+    rays, points, (centre, axes, spreads), shape = check_points_and_shape(
         "epnp", rays_cam, points_world, minimum=4, check_finite=check_finite
     )
-    centre, axes, spreads = plane_frame(points)
-    shape = shape_of(points, spreads)
     if shape in ("coincident", "collinear"):
         return PnPResult(None, False, f"the world points are {shape}: the pose is not determined")
     planar = shape == "planar"

@@ -48,8 +48,7 @@ from camgeo.pose.solvers._common import (
     PnPResult,
     candidate_result,
     check_correspondences,
-    plane_frame,
-    shape_of,
+    check_points_and_shape,
 )
 
 __all__ = ["ippe", "ippe_square", "square_corners"]
@@ -95,11 +94,9 @@ def ippe(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPR
     >>> len(result.candidates), error < 1e-10
     (2, True)
     """
-    rays, points = check_correspondences(
+    rays, points, (centre, axes, spreads), shape = check_points_and_shape(
         "ippe", rays_cam, points_world, minimum=4, check_finite=check_finite
     )
-    centre, axes, spreads = plane_frame(points)
-    shape = shape_of(points, spreads)
     if shape != "planar":
         what = "not coplanar (use epnp)" if shape == "general" else shape
         return PnPResult(None, False, f"the world points are {what}: IPPE needs a plane")

@@ -75,7 +75,6 @@ class AbsolutePoseEstimator:
 
     Examples
     --------
-    >>> import numpy as np
     >>> from camgeo import create_camera
     >>> from camgeo.robust import ransac
     >>> from camgeo.testing import make_scene

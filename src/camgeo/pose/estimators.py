@@ -29,6 +29,7 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo._validation import as_float_arrays
+from camgeo.lie import so3
 from camgeo.lie.se3 import Pose
 from camgeo.pose.solvers._common import (
     CAM_FROM_WORLD,
@@ -260,8 +261,10 @@ def _gauss_newton(model, rows, points, steps):
             step = -np.linalg.solve(flat.T @ flat, flat.T @ residual)
         except np.linalg.LinAlgError:
             break
+        if not np.isfinite(step).all():  # a near-singular system: keep this pose
+            break
         previous = (rotation, translation)
-        update = _rodrigues(step[3:])
+        update = so3.exp(step[3:])
         rotation = update @ rotation
         translation = update @ translation + step[:3]
         if np.linalg.norm(step) < 1e-12:
@@ -275,17 +278,3 @@ def _previous_model(previous, cost):
         return None
     rotation, translation = previous
     return np.concatenate([rotation, translation[:, None]], axis=1)
-
-
-def _rodrigues(rotvec: np.ndarray) -> np.ndarray:
-    """``exp(hat(rotvec))`` of one small rotation vector (3,), without argument checks."""
-    angle2 = float(rotvec @ rotvec)
-    x, y, z = rotvec
-    hat = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    if angle2 < 1e-12:
-        # Taylor terms to second order: exact to rounding below this angle (1e-6 rad).
-        return np.eye(3) + hat + 0.5 * (hat @ hat)
-    angle = np.sqrt(angle2)
-    return (
-        np.eye(3) + (np.sin(angle) / angle) * hat + ((1.0 - np.cos(angle)) / angle2) * (hat @ hat)
-    )

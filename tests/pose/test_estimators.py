@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from camgeo import Pose, create_camera
+from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
 from camgeo.pose import AbsolutePoseEstimator, estimators
 from camgeo.robust import Estimator, ransac
 from camgeo.testing import make_scene
@@ -71,6 +72,41 @@ def test_refine_converges_to_the_truth():
     pose = estimator.pose(model)
     assert float(pose.rotation_angle_to(truth)) < 1e-10
     assert float(pose.translation_distance_to(truth)) < 1e-9
+
+
+def _tangent_residuals(rows, points):
+    """The estimator's residuals for camgeo.optim: ``(q0, q1) / q2``, ``q = rows_i (R x_i + t)``."""
+
+    def residuals(pose):
+        points_cam = points @ np.asarray(pose.rotation).T + np.asarray(pose.translation)
+        q = np.einsum("nij,nj->ni", rows, points_cam)
+        r = q[:, :2] / q[:, 2:]
+        # d r / d X_cam = (rows_a - r_a rows_2) / q2; the left update gives [I | -hat(X_cam)].
+        d_cam = (rows[:, :2] - r[:, :, None] * rows[:, 2:]) / q[:, 2:, None]
+        return r, [np.concatenate([d_cam, np.cross(points_cam[:, None, :], d_cam)], axis=-1)]
+
+    return residuals
+
+
+def test_refine_reaches_the_minimum_camgeo_optim_finds():
+    """The private Gauss-Newton (kept for the speed of RANSAC's refits) agrees with camgeo.optim."""
+    scene, points, pixels, camera = _scene(3, num_points=80, noise_px=1.0)
+    estimator = AbsolutePoseEstimator.from_camera(points, pixels, camera)
+    start = Pose.exp([0.02, -0.01, 0.03, 0.01, 0.02, -0.01]) @ scene.cams_from_world[0]
+    inliers = np.arange(len(points))
+    model = estimator.model(start)
+    for _ in range(5):
+        model = estimator.refine(model, inliers)
+    group = ResidualGroup("tangent", _tangent_residuals(estimator._rows, points), ["pose"])
+    result = solve_least_squares(Problem([ParameterBlock("pose", start)], [group]))
+    assert result.success
+    expected = result.values["pose"]
+    refined = estimator.pose(model)
+    # Both stop at the minimum to within its rounding (about 4e-12 rad here).
+    assert float(refined.rotation_angle_to(expected)) < 1e-10
+    assert float(refined.translation_distance_to(expected)) < 1e-9
+    # Not the start: the refinement moved it to the minimum.
+    assert float(start.rotation_angle_to(expected)) > 1e-3
 
 
 @pytest.mark.parametrize("outlier_ratio", [0.0, 0.5, 0.8])

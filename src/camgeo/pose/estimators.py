@@ -216,9 +216,7 @@ class AbsolutePoseEstimator:
         return np.concatenate([rotation, translation[:, None]], axis=1)
 
 
-# A private loop rather than camgeo.optim: RANSAC refits every new best model, and optim's
-# problem set-up costs about five times this refit; tests/pose/test_estimators.py holds the two
-# to the same minimum.
+# Not camgeo.optim, for speed: RANSAC refits each new best model; optim's set-up costs 5x that.
 def _gauss_newton(model, rows, points, steps):
     """Minimize the squared residuals ``(q0, q1) / q2``, ``q = rows_i (R x_i + t)``, over (R, t).
 

@@ -16,6 +16,7 @@ import pytest
 from camgeo import Pose, create_camera, so3
 from camgeo.epipolar import find_essential_matrix, find_fundamental_matrix
 from camgeo.pose import find_camera_pose
+from camgeo.testing import make_two_view_problem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import bench_robustness as suite  # noqa: E402
@@ -68,6 +69,26 @@ def test_b1_planar_scene_gives_the_right_pose_or_both_candidates():
         assert np.degrees(float(e.cam2_from_cam1.rotation_angle_to(truth))) < 2.0
     f = find_fundamental_matrix(x1, x2, rng=0)
     assert not f.success and f.degeneracy == "planar or pure rotation"
+
+
+@pytest.mark.parametrize(("degeneracy", "most"), [("pure_rotation", 1), ("planar", 3)])
+def test_b1_degeneracy_is_found_among_many_outliers(degeneracy, most):
+    """Issue 14 B1 at 80 % outliers: the homography search drew from all pairs and missed the
+    plane, and the few outliers within E's threshold outvoted it in GRIC. E was success on 17
+    of these 20 pure rotations and, 2-13 degrees off, on 11 of the 20 planes. Open: the
+    planes where E fits a subset of the plane more tightly than the homography does."""
+    wrong = []
+    for seed in range(20):
+        problem = make_two_view_problem(
+            seed, num_points=70, outlier_ratio=0.8, noise_px=1.6, degeneracy=degeneracy
+        )
+        e = find_essential_matrix(problem.pixels1, problem.pixels2, CAMERA, threshold_px=4.0, rng=0)
+        if e.success and (
+            degeneracy == "pure_rotation"
+            or np.degrees(float(e.cam2_from_cam1.rotation_angle_to(problem.cam2_from_cam1))) > 2.0
+        ):
+            wrong.append(seed)
+    assert len(wrong) <= most, wrong
 
 
 def test_b2_results_report_nfa_and_confidence():

@@ -26,6 +26,7 @@ __all__ = [
     "fit_homography",
     "fit_rotation",
     "off_model_evidence",
+    "select_model",
 ]
 
 # The pairs whose GRIC is compared: within this many thresholds of the general model.
@@ -98,18 +99,32 @@ def homography_sampson_sq(h: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.n
     return np.where(ok, q / det, np.inf)
 
 
-def fit_homography(p1, p2, threshold_px, rng):
+def fit_homography(p1, p2, threshold_px, rng, seed=None):
     """A robust homography of pairs (n, 2), refitted to its inliers; None when none is found.
 
     LO-RANSAC on the transfer error at ``SUPPORT`` thresholds (the transfer error carries the
     noise of both images), then least-squares refits on the pairs of small Sampson distance.
+    ``seed`` (indices, optional): the pairs near the general model. The search draws from
+    them first (on a degenerate scene they are the plane's, so nearly all are inliers where
+    the whole set may hold 90 % outliers), then from all pairs if that finds nothing; the
+    refits take every pair near the homography either way.
     """
     if len(p1) < 5:
         return None
     estimator = HomographyEstimator(p1, p2)
-    result = ransac(
-        estimator, SUPPORT * threshold_px, max_iterations=300, require_confidence=False, rng=rng
-    )
+    result = None
+    if seed is not None and len(seed) >= 5:
+        result = ransac(
+            HomographyEstimator(p1[seed], p2[seed]),
+            SUPPORT * threshold_px,
+            max_iterations=300,
+            require_confidence=False,
+            rng=rng,
+        )
+    if result is None or result.model is None:
+        result = ransac(
+            estimator, SUPPORT * threshold_px, max_iterations=300, require_confidence=False, rng=rng
+        )
     if result.model is None:
         return None
     h = result.model
@@ -161,9 +176,8 @@ def off_model_evidence(errors_general_sq, errors_low_sq, threshold_px, sigma_sq,
     plane with a few dozen points off it reads as planar; these points decide it is not (the
     sign of parallax that COLMAP's and ORB-SLAM's initializers look for).
     """
-    t2 = threshold_px * threshold_px
-    far = errors_low_sq > max(OFF_MODEL * OFF_MODEL * t2, OFF_MODEL_SIGMA**2 * sigma_sq)
-    count = int(np.count_nonzero(far & (errors_general_sq < t2)))
+    far = _far(errors_low_sq, threshold_px, sigma_sq)
+    count = int(np.count_nonzero(far & (errors_general_sq < threshold_px * threshold_px)))
     candidates = int(np.count_nonzero(far))
     if count < 2:
         return False
@@ -172,3 +186,45 @@ def off_model_evidence(errors_general_sq, errors_low_sq, threshold_px, sigma_sq,
         count, candidates, p0
     ) / math.log(10.0)
     return log10_nfa <= _OFF_MODEL_LOG10_NFA
+
+
+def _far(errors_low_sq, threshold_px, sigma_sq):
+    """Pairs farther than ``OFF_MODEL`` thresholds and ``OFF_MODEL_SIGMA`` noise levels."""
+    t2 = threshold_px * threshold_px
+    return errors_low_sq > max(OFF_MODEL * OFF_MODEL * t2, OFF_MODEL_SIGMA**2 * sigma_sq)
+
+
+def select_model(errors_general_sq, general, lower, close, threshold_px, sigma_sq, p0, num_tests):
+    """The GRIC winner among a general model and lower ones: ``(name, grics)``, "" the general.
+
+    ``errors_general_sq`` (n,) and, in ``lower``, ``{name: (errors_sq (n,), d, k)}`` are the
+    squared distances of every pair to each model; ``general`` is its ``(d, k)``; the vote is
+    on the pairs ``close`` (bool, n). Inliers of the general model far from every lower model
+    that chance explains (:func:`off_model_evidence` fails: a few outliers that fell within
+    the threshold) do not vote, so that they cannot outvote a plane. A lower winner stands
+    unless the inliers far from it (and from the lower models with fewer parameters, its
+    special cases) are more than chance explains.
+    """
+
+    def vote(use):
+        grics = {"": gric(errors_general_sq[use], sigma_sq, *general, LAMBDA1_ROTATION)}
+        for name, (errors, d, k) in lower.items():
+            grics[name] = gric(errors[use], sigma_sq, d, k, LAMBDA1_ROTATION)
+        return min(grics, key=grics.get), grics
+
+    winner, grics = vote(close)
+    lowest = np.minimum.reduce([errors for errors, _, _ in lower.values()])
+    evidence = off_model_evidence(errors_general_sq, lowest, threshold_px, sigma_sq, p0, num_tests)
+    if winner == "":
+        chance = close & _far(lowest, threshold_px, sigma_sq)
+        chance &= errors_general_sq < threshold_px * threshold_px
+        if evidence or not chance.any():
+            return winner, grics
+        winner, grics = vote(close & ~chance)
+        if winner == "":
+            return winner, grics
+    k = lower[winner][2]
+    low = np.minimum.reduce([e for e, _, kk in lower.values() if kk <= k])
+    if off_model_evidence(errors_general_sq, low, threshold_px, sigma_sq, p0, num_tests):
+        return "", grics
+    return winner, grics

@@ -375,24 +375,27 @@ def find_fundamental_matrix(
 def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng, p0, num_tests):
     """The reason when a homography explains the pairs near F as well as F does (GRIC), or None.
 
-    The homography is fitted robustly to all pairs, not only to F's inliers: on a planar scene
-    the 7-point search can stop at an F that explains part of the plane, which the homography
-    explains whole. Both models are compared on the pairs near either; F stands when its
-    inliers off the plane are more than chance explains (``off_model_evidence``).
+    The homography search draws from the pairs near F, then refits to every pair near the
+    homography: on a planar scene the 7-point search can stop at an F that explains part of
+    the plane, which the homography explains whole. Both models are compared on the pairs
+    near either (:func:`~camgeo.epipolar._model_selection.select_model`).
     """
     bound_sq = (selection.SUPPORT * threshold_px) ** 2
-    h = selection.fit_homography(p1, p2, threshold_px, rng)
+    h = selection.fit_homography(
+        p1, p2, threshold_px, rng, seed=np.flatnonzero(errors_f < bound_sq)
+    )
     if h is None:
         return None
     errors_h = selection.homography_sampson_sq(h, p1, p2)
-    near = np.flatnonzero((errors_f < bound_sq) | (errors_h < bound_sq))
+    close = (errors_f < bound_sq) | (errors_h < bound_sq)
+    near = np.flatnonzero(close)
     sigma_sq = selection.noise_sigma_sq(errors_f[errors_f < bound_sq], bound_sq)
-    gric_f = selection.gric(errors_f[near], sigma_sq, 3, 7, selection.LAMBDA1_ROTATION)
-    gric_h = selection.gric(errors_h[near], sigma_sq, 2, 8, selection.LAMBDA1_ROTATION)
-    if gric_h > gric_f:
+    winner, grics = selection.select_model(
+        errors_f, (3, 7), {"planar": (errors_h, 2, 8)}, close, threshold_px, sigma_sq, p0, num_tests
+    )
+    if winner == "":
         return None
-    if selection.off_model_evidence(errors_f, errors_h, threshold_px, sigma_sq, p0, num_tests):
-        return None
+    gric_h, gric_f = grics["planar"], grics[""]
     return (
         f"a homography explains the {len(near)} pairs near F or near it as well as F does "
         f"(GRIC {gric_h:.1f} <= {gric_f:.1f}, noise {np.sqrt(sigma_sq):.2g} px)"
@@ -485,7 +488,7 @@ def find_homography(
     *,
     threshold_px: float = 3.0,
     confidence: float = 0.9999,
-    max_iterations: int = 10_000,
+    max_iterations: int = 100_000,
     rng: Any = None,
     check_finite: bool = True,
 ) -> HomographyResult:
@@ -497,6 +500,13 @@ def find_homography(
         Corresponding pixels (x, y) of image 1 and image 2, N >= 4.
     threshold_px : float
         Inlier threshold on the transfer error in image 2, pixels, > 0.
+    confidence : float
+        The probability of drawing an all-inlier sample at which the search stops.
+    max_iterations : int
+        The most samples drawn. 100,000 (PoseLib's default), ten times the other
+        estimators': a 4-point hypothesis is the cheapest of them, and at 90 % outliers
+        an all-inlier sample needs about 92,000 draws for 0.9999. A search stopped here
+        before its confidence fails (``reason``).
 
     Returns
     -------
@@ -710,9 +720,9 @@ def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
 
     Returns None when E wins, ``("pure rotation", detail)`` or ``("planar", detail, h, near)``
     with the homography ``h`` of the pseudo-pixels (:func:`_pseudo_pixels`) and the pairs
-    ``near`` (indices) it was compared on. The homography is fitted robustly to all pairs in
-    front of both cameras (as in :func:`_fundamental_is_planar`), the rotation to the pairs
-    near the homography.
+    ``near`` (indices) it was compared on. The homography is fitted to the pairs in front of
+    both cameras, its search seeded by the pairs near E (as in :func:`_fundamental_is_planar`),
+    the rotation to the pairs near the homography.
     """
     rays1, rays2, focal = estimator.rays1, estimator.rays2, estimator.focal_px
     errors_e = estimator.squared_errors(essential[None])[0]
@@ -721,11 +731,13 @@ def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
     if len(front) < 8:
         return None
     q1, q2 = _pseudo_pixels(rays1[front], focal), _pseudo_pixels(rays2[front], focal)
-    h = selection.fit_homography(q1, q2, threshold_px, rng)
+    errors_e = errors_e[front]
+    h = selection.fit_homography(
+        q1, q2, threshold_px, rng, seed=np.flatnonzero(errors_e < bound_sq)
+    )
     if h is None:
         return None
     errors_h = selection.homography_sampson_sq(h, q1, q2)
-    errors_e = errors_e[front]
     close = (errors_e < bound_sq) | (errors_h < bound_sq)
     if np.count_nonzero(close) < 8:
         return None
@@ -734,22 +746,14 @@ def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
         rays1[front][near_h], rays2[front][near_h], threshold_px / focal
     )
     k, k_inv = np.diag([focal, focal, 1.0]), np.diag([1.0 / focal, 1.0 / focal, 1.0])
-    errors_r_all = selection.homography_sampson_sq(k @ rotation @ k_inv, q1, q2)
-    errors_r = errors_r_all[close]
+    errors_r = selection.homography_sampson_sq(k @ rotation @ k_inv, q1, q2)
     sigma_sq = selection.noise_sigma_sq(errors_e[errors_e < bound_sq], bound_sq)
-    grics = {
-        "": selection.gric(errors_e[close], sigma_sq, 3, 5, selection.LAMBDA1_ROTATION),
-        "pure rotation": selection.gric(errors_r, sigma_sq, 2, 3, selection.LAMBDA1_ROTATION),
-        "planar": selection.gric(errors_h[close], sigma_sq, 2, 8, selection.LAMBDA1_ROTATION),
-    }
-    winner = min(grics, key=grics.get)
-    if winner == "":
-        return None
-    # Parallax: inliers of E far from the homography (and from the rotation) that chance does
-    # not explain mean E is determined, whatever GRIC says of the dominant plane.
+    lower = {"pure rotation": (errors_r, 2, 3), "planar": (errors_h, 2, 8)}
     p0 = estimator.chance_inlier_probability(threshold_px)
-    low = errors_r_all if winner == "pure rotation" else np.minimum(errors_h, errors_r_all)
-    if selection.off_model_evidence(errors_e, low, threshold_px, sigma_sq, p0, num_tests):
+    winner, grics = selection.select_model(
+        errors_e, (3, 5), lower, close, threshold_px, sigma_sq, p0, num_tests
+    )
+    if winner == "":
         return None
     detail = (
         f"a {'rotation' if winner == 'pure rotation' else 'homography'} explains the "

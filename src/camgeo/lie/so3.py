@@ -630,23 +630,11 @@ def matrix_from_quat_wxyz(quat_wxyz):
 
 
 def matrix_from_quat_xyzw(quat_xyzw):
-    """Rotation matrices from Hamilton quaternions stored scalar last (SciPy, ROS).
+    """Rotation matrices from quaternions stored scalar last (SciPy, ROS).
 
-    Parameters
-    ----------
-    quat_xyzw : array_like, shape (..., 4)
-        ``(x, y, z, w)``; normalized here (any nonzero norm).
-
-    Returns
-    -------
-    matrix : array, shape (..., 3, 3)
-        The rotation, as :func:`matrix_from_quat_wxyz` of ``(w, x, y, z)``.
-
-    Raises
-    ------
-    ValueError
-        If the shape does not end in 4, a value is not finite, or a
-        quaternion has norm 0.
+    :func:`matrix_from_quat_wxyz` of ``(w, x, y, z)``, for ``quat_xyzw``
+    (array_like, shape ``(..., 4)``) holding ``(x, y, z, w)``: the same result
+    (an array of shape ``(..., 3, 3)``) and the same ``ValueError``.
 
     Examples
     --------
@@ -736,19 +724,10 @@ def quat_wxyz_from_matrix(matrix, *, assume_valid=False):
 
 
 def quat_xyzw_from_matrix(matrix, *, assume_valid=False):
-    """Unit Hamilton quaternions, scalar last (SciPy, ROS), from rotation matrices.
+    """Unit quaternions, scalar last (SciPy, ROS), from rotation matrices.
 
-    Parameters
-    ----------
-    matrix : array_like, shape (..., 3, 3)
-        Rotation matrices.
-    assume_valid : bool, default False
-        Skip the rotation check (see :func:`check_rotation_matrix`).
-
-    Returns
-    -------
-    quat_xyzw : array, shape (..., 4)
-        ``(x, y, z, w)``, canonical as in :func:`quat_wxyz_from_matrix`.
+    :func:`quat_wxyz_from_matrix` reordered to ``(x, y, z, w)``: the same
+    arguments, canonical form and method; the result has shape ``(..., 4)``.
 
     Examples
     --------
@@ -869,19 +848,11 @@ def quat_wxyz_from_xyzw(quat_xyzw):
 def quat_xyzw_from_wxyz(quat_wxyz):
     """Reorder quaternions from scalar first ``(w, x, y, z)`` to scalar last.
 
-    Parameters
-    ----------
-    quat_wxyz : array_like, shape (..., 4)
-        Quaternions ``(w, x, y, z)`` (camgeo, COLMAP, Eigen's constructor).
+    The inverse of :func:`quat_wxyz_from_xyzw`: ``quat_wxyz`` (array_like,
+    shape ``(..., 4)``, the order of camgeo, COLMAP and Eigen's constructor)
+    comes back as ``(x, y, z, w)``, the same values in an array of the same
+    shape, neither normalized nor canonicalized.
 
-    Returns
-    -------
-    quat_xyzw : array, shape (..., 4)
-        The same values as ``(x, y, z, w)``; a pure reordering (not
-        normalized, not canonicalized).
-
-    Examples
-    --------
     >>> quat_xyzw_from_wxyz([4.0, 1.0, 2.0, 3.0])
     array([1., 2., 3., 4.])
     """
@@ -1039,17 +1010,9 @@ def matrix_from_euler_extrinsic(axes, angles, *, degrees=False):
 def matrix_from_euler_intrinsic(axes, angles, *, degrees=False):
     """Rotation matrices from intrinsic Euler angles (rotations about moving axes).
 
-    Parameters
-    ----------
-    axes : str
-        Three lowercase letters from ``"xyz"``, no two consecutive equal:
-        Tait-Bryan (``"zyx"`` is yaw-pitch-roll) or proper Euler (``"zxz"``).
-        The first rotation is about the first axis.
-    angles : array_like, shape (..., 3)
-        Angles about ``axes[0]``, ``axes[1]``, ``axes[2]``, in radians (degrees
-        with ``degrees=True``).
-    degrees : bool, default False
-        Read ``angles`` in degrees.
+    ``axes`` (``"zyx"`` is yaw-pitch-roll), ``angles``, ``degrees`` and the
+    ``ValueError`` are those of :func:`matrix_from_euler_extrinsic`; only the
+    order of the product differs.
 
     Returns
     -------
@@ -1059,12 +1022,6 @@ def matrix_from_euler_intrinsic(axes, angles, *, degrees=False):
         produced. (SciPy writes this sequence in uppercase:
         ``Rotation.from_euler("XYZ", ...)``.) Intrinsic ``"xyz"`` equals
         extrinsic ``"zyx"`` with the angles reversed.
-
-    Raises
-    ------
-    ValueError
-        If ``axes`` is not such a string (uppercase included), or ``angles``
-        does not end in 3 or is not finite.
 
     Examples
     --------
@@ -1192,32 +1149,12 @@ def euler_extrinsic_from_matrix(axes, matrix, *, degrees=False, assume_valid=Fal
 def euler_intrinsic_from_matrix(axes, matrix, *, degrees=False, assume_valid=False):
     """Intrinsic Euler angles (about moving axes) of rotation matrices.
 
-    Parameters
-    ----------
-    axes : str
-        Three lowercase letters from ``"xyz"``, no two consecutive equal
-        (``"zyx"`` for yaw-pitch-roll, ``"zxz"``, ...), as for
-        :func:`matrix_from_euler_intrinsic`.
-    matrix : array_like, shape (..., 3, 3)
-        Rotation matrices.
-    degrees : bool, default False
-        Return degrees.
-    assume_valid : bool, default False
-        Skip the rotation check (see :func:`check_rotation_matrix`).
-
-    Returns
-    -------
-    angles : array, shape (..., 3)
-        Angles about ``axes[0]``, ``axes[1]``, ``axes[2]`` with
-        ``matrix_from_euler_intrinsic(axes, angles) == matrix``. The first and
-        third are in ``[-pi, pi)``; the second in ``[-pi/2, pi/2]`` for
-        Tait-Bryan sequences and ``[0, pi]`` for proper Euler sequences.
-
-    Notes
-    -----
-    Gimbal lock (see :func:`euler_extrinsic_from_matrix`): the third angle is
-    set to 0 and the first carries the rotation, so the angles still
-    reproduce the matrix.
+    The arguments are those of :func:`euler_extrinsic_from_matrix`, with
+    ``axes`` read as for :func:`matrix_from_euler_intrinsic` (``"zyx"`` for
+    yaw-pitch-roll): the result, shape ``(..., 3)``, has
+    ``matrix_from_euler_intrinsic(axes, angles) == matrix``, in the same
+    ranges. At gimbal lock the third angle is set to 0 and the first carries
+    the rotation, so the angles still reproduce the matrix.
 
     Examples
     --------
@@ -1269,7 +1206,17 @@ def _jacobian_inverse_core(xp, rotvec, sense):
     return _compose(xp, x, y, z, 1.0 - cotc * u, sense * 0.5, cotc)
 
 
-_JACOBIAN_NOTES = """
+# The sections the four Jacobians share, filled into their docstrings below.
+_JACOBIAN_SECTIONS = {
+    "parameters": """Parameters
+    ----------
+    rotvec : array_like, shape (..., 3)
+        Rotation vectors ``phi``, radians; ``|phi| < 2 pi`` for the inverses.
+
+    Returns
+    -------""",
+    "notes": """Notes
+    -----
     The left and right Jacobians of ``exp`` relate a perturbation of the
     rotation vector to a perturbation of the rotation, to first order in
     ``d``::
@@ -1288,28 +1235,20 @@ _JACOBIAN_NOTES = """
     order in ``e``. The coefficients use their Taylor series for ``t < 0.5``,
     so the Jacobians are exact to rounding at and near 0. The inverses are singular
     at ``t = 2 pi`` (and beyond that are unused: ``log`` returns ``t <= pi``).
-"""
+
+    Examples
+    --------""",
+}
 
 
 def left_jacobian(rotvec):
     """The left Jacobian ``J_l`` of the SO(3) exponential.
 
-    Parameters
-    ----------
-    rotvec : array_like, shape (..., 3)
-        Rotation vectors ``phi``, radians.
-
-    Returns
-    -------
+    {parameters}
     jacobian : array, shape (..., 3, 3)
         ``J_l(phi)``, with ``exp(phi + d) ~= exp(J_l(phi) d) @ exp(phi)``.
 
-    Notes
-    -----
     {notes}
-
-    Examples
-    --------
     >>> left_jacobian([0.0, 0.0, 0.0])
     array([[1., 0., 0.],
            [0., 1., 0.],
@@ -1321,23 +1260,12 @@ def left_jacobian(rotvec):
 def right_jacobian(rotvec):
     """The right Jacobian ``J_r`` of the SO(3) exponential.
 
-    Parameters
-    ----------
-    rotvec : array_like, shape (..., 3)
-        Rotation vectors ``phi``, radians.
-
-    Returns
-    -------
+    {parameters}
     jacobian : array, shape (..., 3, 3)
         ``J_r(phi) = J_l(-phi) = J_l(phi)^T``, with
         ``exp(phi + d) ~= exp(phi) @ exp(J_r(phi) d)``.
 
-    Notes
-    -----
     {notes}
-
-    Examples
-    --------
     >>> np.allclose(right_jacobian([0.1, 0.2, 0.3]), left_jacobian([-0.1, -0.2, -0.3]))
     True
     """
@@ -1347,22 +1275,11 @@ def right_jacobian(rotvec):
 def left_jacobian_inverse(rotvec):
     """The inverse of the left Jacobian of the SO(3) exponential.
 
-    Parameters
-    ----------
-    rotvec : array_like, shape (..., 3)
-        Rotation vectors ``phi``, radians, ``|phi| < 2 pi``.
-
-    Returns
-    -------
+    {parameters}
     jacobian_inverse : array, shape (..., 3, 3)
         ``J_l(phi)^-1``, with ``log(exp(e) @ exp(phi)) ~= phi + J_l(phi)^-1 e``.
 
-    Notes
-    -----
     {notes}
-
-    Examples
-    --------
     >>> phi = [0.1, 0.2, 0.3]
     >>> np.allclose(left_jacobian_inverse(phi) @ left_jacobian(phi), np.eye(3))
     True
@@ -1373,23 +1290,12 @@ def left_jacobian_inverse(rotvec):
 def right_jacobian_inverse(rotvec):
     """The inverse of the right Jacobian of the SO(3) exponential.
 
-    Parameters
-    ----------
-    rotvec : array_like, shape (..., 3)
-        Rotation vectors ``phi``, radians, ``|phi| < 2 pi``.
-
-    Returns
-    -------
+    {parameters}
     jacobian_inverse : array, shape (..., 3, 3)
         ``J_r(phi)^-1 = J_l(-phi)^-1``, with
         ``log(exp(phi) @ exp(e)) ~= phi + J_r(phi)^-1 e``.
 
-    Notes
-    -----
     {notes}
-
-    Examples
-    --------
     >>> phi = [0.1, 0.2, 0.3]
     >>> np.allclose(right_jacobian_inverse(phi) @ right_jacobian(phi), np.eye(3))
     True
@@ -1398,9 +1304,10 @@ def right_jacobian_inverse(rotvec):
 
 
 for _function in (left_jacobian, right_jacobian, left_jacobian_inverse, right_jacobian_inverse):
-    if _function.__doc__:  # None under python -OO
-        _function.__doc__ = _function.__doc__.replace("{notes}", _JACOBIAN_NOTES.strip())
-del _function
+    for _name, _section in _JACOBIAN_SECTIONS.items():
+        if _function.__doc__:  # None under python -OO
+            _function.__doc__ = _function.__doc__.replace("{" + _name + "}", _section)
+del _function, _name, _section
 
 
 # --------------------------------------------------------------------------------------

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import dataclasses
 
-__all__ = ["Result"]
+import numpy as np
+
+__all__ = ["InlierCount", "Result"]
 
 
 class Result:
@@ -51,3 +53,22 @@ class Result:
             for field in dataclasses.fields(self)  # type: ignore[arg-type]
             if field.repr and field.name not in ("success", "reason") and field.name[0] != "_"
         )
+
+
+class InlierCount:
+    """Mixin of the results with an ``inlier_mask`` field (bool, shape (N,)).
+
+    ``num_inliers`` counts the mask; the repr fields read ``inliers=<count>/<N>``.
+    Listed before :class:`Result` among the bases.
+    """
+
+    __slots__ = ()
+
+    inlier_mask: np.ndarray
+
+    @property
+    def num_inliers(self) -> int:
+        return int(np.count_nonzero(self.inlier_mask))
+
+    def _repr_fields(self) -> str:
+        return f"inliers={self.num_inliers}/{self.inlier_mask.size}"

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
-from camgeo._results import Result
+from camgeo._results import InlierCount, Result
 from camgeo._validation import (
     as_float_arrays,
     as_rng,
@@ -89,7 +89,7 @@ def _ransac_options(threshold_px, confidence, max_iterations):
 
 
 @dataclass(frozen=True, repr=False)
-class FundamentalResult(Result):
+class FundamentalResult(InlierCount, Result):
     """The fundamental matrix of two views and its inliers.
 
     Attributes
@@ -128,16 +128,9 @@ class FundamentalResult(Result):
     log10_nfa: float = float("nan")
     confidence: float = 0.0
 
-    @property
-    def num_inliers(self) -> int:
-        return int(np.count_nonzero(self.inlier_mask))
-
-    def _repr_fields(self) -> str:
-        return f"inliers={self.num_inliers}/{self.inlier_mask.size}"
-
 
 @dataclass(frozen=True, repr=False)
-class HomographyResult(Result):
+class HomographyResult(InlierCount, Result):
     """A homography ``img2_from_img1`` (``x2 ~ H x1``) and its inliers.
 
     Attributes
@@ -150,12 +143,9 @@ class HomographyResult(Result):
     success : bool
     reason : str
     ransac : RansacResult or None
-    log10_nfa : float
-        log10 of the a-contrario number of false alarms of the consensus
-        (:class:`camgeo.robust.RansacResult`); success needs it <= -2
-        (NFA <= 0.01).
-    confidence : float
-        The probability that the search drew an all-inlier sample.
+    log10_nfa, confidence : float
+        As in :class:`FundamentalResult`: the a-contrario significance of
+        the consensus and the probability of an all-inlier sample.
     """
 
     homography: np.ndarray | None
@@ -167,15 +157,8 @@ class HomographyResult(Result):
     log10_nfa: float = float("nan")
     confidence: float = 0.0
 
-    @property
-    def num_inliers(self) -> int:
-        return int(np.count_nonzero(self.inlier_mask))
-
     def _repr_fields(self) -> str:
-        return (
-            f"inliers={self.num_inliers}/{self.inlier_mask.size}, "
-            f"rms_error_px={self.rms_error_px:.3g}"
-        )
+        return f"{super()._repr_fields()}, rms_error_px={self.rms_error_px:.3g}"
 
 
 @dataclass(frozen=True, repr=False)
@@ -212,7 +195,7 @@ class RelativePoseResult(Result):
 
 
 @dataclass(frozen=True, repr=False)
-class EssentialResult(Result):
+class EssentialResult(InlierCount, Result):
     """The essential matrix of two calibrated views, its relative pose and inliers.
 
     Attributes
@@ -261,10 +244,6 @@ class EssentialResult(Result):
     candidates: tuple = ()
     log10_nfa: float = float("nan")
     confidence: float = 0.0
-
-    @property
-    def num_inliers(self) -> int:
-        return int(np.count_nonzero(self.inlier_mask))
 
     def _repr_fields(self) -> str:
         extra = f", degeneracy={self.degeneracy!r}" if self.degeneracy else ""

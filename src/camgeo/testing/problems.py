@@ -305,24 +305,10 @@ def make_pnp_problem(
 ) -> PnPProblem:
     """A seeded PnP problem: world points, their pixels, the true pose, the true inliers.
 
-    Parameters
-    ----------
-    rng : numpy.random.Generator, int or None
-    num_points : int
-        The number of correspondences N, >= 1.
-    outlier_ratio : float
-        The fraction of them that are outliers, in [0, 1).
-    noise_px : float
-        The standard deviation of the inliers' noise per pixel coordinate, >= 0.
-    degeneracy : {"none", "planar", "duplicates"}
-        See docs/testing.md, "Random estimation problems" (``"pure_rotation"``
-        and ``"tiny_baseline"`` are two-view notions).
-    image_size : (int, int)
-    focal_px : float
-
-    Returns
-    -------
-    PnPProblem
+    The arguments are those of :func:`make_two_view_problem` (the same
+    defaults and ranges), but for ``degeneracy``, one of ``"none"``,
+    ``"planar"`` and ``"duplicates"`` (``"pure_rotation"`` and
+    ``"tiny_baseline"`` are two-view notions). Returns a :class:`PnPProblem`.
 
     Examples
     --------

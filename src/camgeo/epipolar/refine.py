@@ -1,11 +1,8 @@
-"""Relative-pose refinement on inliers through ``camgeo.optim`` (Levenberg-Marquardt on SE(3)).
+"""Relative-pose refinement on inliers: Levenberg-Marquardt on SE(3) via ``camgeo.optim``.
 
-The residual of a ray pair is its signed Sampson error under ``E = [t]_x R``
-(:func:`camgeo.epipolar.estimators._signed_sampson`), in pixels through the
-focal length; the pose ``cam2_from_cam1`` is one ``ParameterBlock`` on the
-``SE3`` manifold (left update). Two views do not fix the translation's
-scale: that direction of SE(3) leaves every residual unchanged, the damping
-of Levenberg-Marquardt keeps the step finite there, and the result is
+Residual: the signed Sampson error of a ray pair under ``E = [t]_x R``, in pixels through
+the focal length; ``cam2_from_cam1`` is one ``SE3`` block (left update). The scale of the
+translation is not observable: damping keeps the step finite along it, and the result is
 renormalized to a unit translation.
 """
 

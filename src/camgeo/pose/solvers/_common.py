@@ -23,6 +23,27 @@ __all__ = ["PnPResult", "PoseSolutions"]
 
 CAM_FROM_WORLD = ("cam", "world")
 
+# The docstring parts the non-minimal solvers share, which ``shared_parameters`` fills in:
+# ``{parameters_rays_cam}`` (the Parameters heading and the ``rays_cam`` entry) and
+# ``{check_finite}``.
+_SHARED_PARAMETERS = {
+    "parameters_rays_cam": """Parameters
+    ----------
+    rays_cam : array_like, shape (N, 3)
+        Rays in the camera frame (x right, y down, z forward), e.g.
+        ``camera.model.unproject(pixels)[0]``; any nonzero length.""",
+    "check_finite": """check_finite : bool
+        Refuse NaN and infinities.""",
+}
+
+
+def shared_parameters(function):
+    """Decorator: fill the shared parameter entries into ``function``'s docstring."""
+    if function.__doc__:  # None under python -OO
+        for name, entry in _SHARED_PARAMETERS.items():
+            function.__doc__ = function.__doc__.replace("{" + name + "}", entry)
+    return function
+
 
 @dataclass(frozen=True, repr=False)
 class PnPResult(Result):

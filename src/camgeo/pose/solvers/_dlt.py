@@ -22,6 +22,7 @@ from camgeo.pose.solvers._common import (
     PnPResult,
     candidate_result,
     check_points_and_shape,
+    shared_parameters,
     tangent_bases,
 )
 
@@ -32,18 +33,14 @@ __all__ = ["dlt"]
 _RANK_TOL = 1.5e-8
 
 
+@shared_parameters
 def dlt(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPResult:
     """The camera pose from n >= 6 rays and non-coplanar world points (linear DLT).
 
-    Parameters
-    ----------
-    rays_cam : array_like, shape (N, 3)
-        Rays in the camera frame (x right, y down, z forward), e.g.
-        ``camera.model.unproject(pixels)[0]``; any nonzero length.
+    {parameters_rays_cam}
     points_world : array_like, shape (N, 3)
         The world points the rays observe, N >= 6, not all on one plane.
-    check_finite : bool
-        Refuse NaN and infinities.
+    {check_finite}
 
     Returns
     -------
@@ -60,7 +57,6 @@ def dlt(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPRe
 
     Examples
     --------
-    >>> import numpy as np
     >>> from camgeo.testing import make_scene
     >>> scene = make_scene(0, num_points=20, num_cameras=1)
     >>> cam_from_world = scene.cams_from_world[0]

@@ -24,6 +24,7 @@ from camgeo.pose.solvers._common import (
     PnPResult,
     candidate_result,
     check_points_and_shape,
+    shared_parameters,
     tangent_bases,
 )
 
@@ -32,18 +33,14 @@ __all__ = ["epnp"]
 _GAUSS_NEWTON_STEPS = 10
 
 
+@shared_parameters
 def epnp(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPResult:
     """The camera pose from n >= 4 rays and the world points they observe (EPnP).
 
-    Parameters
-    ----------
-    rays_cam : array_like, shape (N, 3)
-        Rays in the camera frame (x right, y down, z forward), e.g.
-        ``camera.model.unproject(pixels)[0]``; any nonzero length.
+    {parameters_rays_cam}
     points_world : array_like, shape (N, 3)
         The world points the rays observe, N >= 4; planar or not.
-    check_finite : bool
-        Refuse NaN and infinities.
+    {check_finite}
 
     Returns
     -------

@@ -28,23 +28,20 @@ from camgeo.pose.solvers._common import (
     candidate_result,
     check_correspondences,
     check_points_and_shape,
+    shared_parameters,
 )
 
 __all__ = ["ippe", "ippe_square", "square_corners"]
 
 
+@shared_parameters
 def ippe(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPResult:
     """Both candidate poses of a planar target, ranked by error (IPPE).
 
-    Parameters
-    ----------
-    rays_cam : array_like, shape (N, 3)
-        Rays in the camera frame (x right, y down, z forward), e.g.
-        ``camera.model.unproject(pixels)[0]``; any nonzero length.
+    {parameters_rays_cam}
     points_world : array_like, shape (N, 3)
         The coplanar world points the rays observe, N >= 4, in any plane.
-    check_finite : bool
-        Refuse NaN and infinities.
+    {check_finite}
 
     Returns
     -------
@@ -104,6 +101,7 @@ def square_corners(square_length: float) -> np.ndarray:
     )
 
 
+@shared_parameters
 def ippe_square(rays_cam: Any, square_length: float, *, check_finite: bool = True) -> PnPResult:
     """Both candidate poses of a square marker from the rays through its four corners.
 
@@ -115,8 +113,7 @@ def ippe_square(rays_cam: Any, square_length: float, *, check_finite: bool = Tru
     square_length : float
         The side of the square, > 0, in the length unit of the returned
         translation.
-    check_finite : bool
-        Refuse NaN and infinities.
+    {check_finite}
 
     Returns
     -------

@@ -67,11 +67,9 @@ class SimilarityAlignment:
         return Pose(cam_rotation, cam_translation, frames=frames, assume_valid=True)
 
     def __repr__(self) -> str:
+        fit = f"scale={self.scale:.6g}, rms_error={self.rms_error:.3g}"
         status = "success" if self.success else f"failed: {self.reason}"
-        return (
-            f"SimilarityAlignment(scale={self.scale:.6g}, rms_error={self.rms_error:.3g}, "
-            f"{status}, dst_from_src={self.dst_from_src!r})"
-        )
+        return f"SimilarityAlignment({fit}, {status}, dst_from_src={self.dst_from_src!r})"
 
 
 def align_points(

@@ -81,11 +81,14 @@ class BundleCovariance:
     reason: str
 
     def __repr__(self) -> str:
-        return (
-            f"BundleCovariance(success={self.success}, {len(self.camera_indices)} cameras, "
-            f"{len(self.point_indices)} points, residual_variance={self.residual_variance:.3g}, "
-            f"reason={self.reason!r})"
+        parts = (
+            f"success={self.success}",
+            f"{len(self.camera_indices)} cameras",
+            f"{len(self.point_indices)} points",
+            f"residual_variance={self.residual_variance:.3g}",
+            f"reason={self.reason!r}",
         )
+        return f"BundleCovariance({', '.join(parts)})"
 
 
 @dataclass(frozen=True, repr=False)

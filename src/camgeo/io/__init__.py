@@ -10,18 +10,18 @@ does not pull in ``camgeo.camera``, ``camgeo.lie`` or ``camgeo.reconstruction``.
 from camgeo._lazy import lazy_attributes
 from camgeo.io.atomic import atomic_write, write_bytes_atomic, write_text_atomic
 
-# Name -> module, imported on first access (PEP 562): the formats sit above the cameras
+# Module -> names, imported on first access (PEP 562): the formats sit above the cameras
 # (calibration files) and camgeo.reconstruction (BAL, COLMAP), which the lower layers
 # that write files through camgeo.io must not load.
 _LAZY = {
-    "CALIBRATION_SUFFIXES": "camgeo.io.calibration_files",
-    "CalibrationFile": "camgeo.io.calibration_files",
-    "load_camera": "camgeo.io.calibration_files",
-    "save_camera": "camgeo.io.calibration_files",
-    "read_bal": "camgeo.io.bal",
-    "write_bal": "camgeo.io.bal",
-    "read_colmap_model": "camgeo.io.colmap_model",
-    "write_colmap_model": "camgeo.io.colmap_model",
+    "camgeo.io.calibration_files": (
+        "CALIBRATION_SUFFIXES",
+        "CalibrationFile",
+        "load_camera",
+        "save_camera",
+    ),
+    "camgeo.io.bal": ("read_bal", "write_bal"),
+    "camgeo.io.colmap_model": ("read_colmap_model", "write_colmap_model"),
 }
 __getattr__, __dir__ = lazy_attributes("camgeo.io", _LAZY, globals())
 del lazy_attributes

@@ -91,6 +91,15 @@ def test_b1_degeneracy_is_found_among_many_outliers(degeneracy, most):
     assert len(wrong) <= most, wrong
 
 
+@pytest.mark.parametrize("seed", [20, 160, 180, 259])
+def test_the_final_fit_leaves_the_basin_ransac_stopped_in(seed):
+    """Issue 14's 5x rule: E's final fit descended from RANSAC's hypothesis into a basin of the
+    Sampson cost 1.3-8.9 degrees off, where the same pairs hold a pose of lower MSAC cost within
+    0.6 degrees of the truth (the same estimator on the true inliers lands 0.1-0.5 off)."""
+    problem = suite.make_problem("essential", seed)
+    assert suite.outcome(problem, suite.camgeo_side)[0] == "correct"
+
+
 def test_b2_results_report_nfa_and_confidence():
     """Issue 14 B2: every robust result reports log10_nfa and confidence; success needs both."""
     problem = suite.make_problem("essential", 3, kind="none", ratio=0.3)

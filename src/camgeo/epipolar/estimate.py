@@ -324,7 +324,9 @@ def find_fundamental_matrix(
     honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
         return FundamentalResult(None, fail_mask, False, result.reason, **honesty)
-    fundamental, mask = result.model, result.inlier_mask
+    fundamental, mask = _best_start(
+        estimator, result.model, result.inlier_mask, threshold_px, rng, estimator.refine
+    )
     refit, valid = _fundamental_final(estimator, fundamental, mask, threshold_px)
     if refit is not None:
         fundamental = refit
@@ -635,7 +637,10 @@ def find_essential_matrix(
     honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
         return EssentialResult(None, None, fail_mask, False, result.reason, **honesty)
-    essential, mask = _final_essential(estimator, result.model, result.inlier_mask, threshold_px)
+    start, start_mask = _best_start(
+        estimator, result.model, result.inlier_mask, threshold_px, rng, estimator.refine
+    )
+    essential, mask = _final_essential(estimator, start, start_mask, threshold_px)
     few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
     if few:
         return EssentialResult(None, None, fail_mask, False, few, **honesty)
@@ -860,6 +865,52 @@ def _log_binomial_half_tail(k: int, n: int) -> float:
     logs = np.array(logs) - n * math.log(2.0)
     top = float(logs.max())
     return top + math.log(float(np.sum(np.exp(logs - top))))
+
+
+# The start of the final fit: RANSAC's local optimization descends from one hypothesis, drawn
+# with outliers; on a flat valley of the Sampson cost its basin can hold a pose degrees from the
+# one of least cost on the same data. _FINAL_STARTS minimal samples of the inliers (nearly all
+# all-inlier) give other starts; the _FINAL_DESCENTS of least MSAC cost are refitted to their
+# inliers (_DESCENT_ROUNDS times), and the one of least MSAC cost is kept (never worse than
+# RANSAC's). On 500 seeded problems of bench_robustness, E's wrong successes went from 17 to 6;
+# 2 descents of 1 round left 10.
+_FINAL_STARTS = 10
+_FINAL_DESCENTS = 3
+_DESCENT_ROUNDS = 2
+
+
+def _best_start(estimator, model, mask, threshold_px, rng, refit):
+    """``(model, mask)``: RANSAC's model or a refitted sample of its inliers, whichever scores best.
+
+    ``refit(model, indices)`` fits a model to the pairs ``indices`` (None when it cannot). Costs
+    are taken on the pairs within ``_FINAL_SUPPORT`` thresholds of RANSAC's model (the others
+    cost every candidate near it the same).
+    """
+    t2 = threshold_px**2
+    inliers = np.flatnonzero(mask)
+    m = estimator.sample_size
+    if len(inliers) <= m:
+        return model, mask
+    near = np.flatnonzero(estimator.squared_errors(model[None])[0] < _FINAL_SUPPORT**2 * t2)
+    keys = rng.random((_FINAL_STARTS, len(inliers)))
+    models, counts = estimator.solve(inliers[np.argpartition(keys, m, axis=1)[:, :m]])
+    candidates = np.concatenate([models[s, :c] for s, c in enumerate(counts)] + [model[None]])
+    _, costs = estimator.score(candidates, near, t2)
+    best, best_cost = model, float(costs[-1])
+    for candidate in candidates[np.argsort(costs[:-1], kind="stable")[:_FINAL_DESCENTS]]:
+        for _ in range(_DESCENT_ROUNDS):
+            support = near[estimator.squared_errors(candidate[None], near)[0] < t2]
+            candidate = refit(candidate, support) if len(support) > m else None
+            if candidate is None:
+                break
+        if candidate is None:
+            continue
+        cost = float(estimator.score(candidate[None], near, t2)[1][0])
+        if cost < best_cost:
+            best, best_cost = candidate, cost
+    if best is model:
+        return model, mask
+    return best, estimator.squared_errors(best[None])[0] < t2
 
 
 # Final refinement: iteratively reweighted Levenberg-Marquardt on the pairs within

@@ -672,7 +672,7 @@ class _Iterations:
                 math.nan,
                 False,
                 time.perf_counter() - tick,
-            )  # fmt: skip
+            )
         )
 
     def _record(self, record: IterationRecord) -> None:
@@ -794,19 +794,31 @@ def _covariance(result: LeastSquaresResult, blocks, residual_variance) -> Covari
         inverse = _sparse_inverse(equations, free_columns, sub)
         if inverse is None:
             return Covariance(
-                matrix, labels, None, dimension, math.nan, null_space, False,
+                matrix,
+                labels,
+                None,
+                dimension,
+                math.nan,
+                null_space,
+                False,
                 "the Gauss-Newton Hessian is singular (gauge freedom?): fix blocks to remove it",
-            )  # fmt: skip
+            )
         reason = "sparse factorization (rank not computed)"
     dof_rank = dimension if rank is None else rank
     if residual_variance == "estimate":
         dof = compiled.num_residuals - dof_rank
         if dof <= 0:
             return Covariance(
-                matrix, labels, rank, dimension, math.nan, null_space, False,
+                matrix,
+                labels,
+                rank,
+                dimension,
+                math.nan,
+                null_space,
+                False,
                 f"cannot estimate the residual variance with {compiled.num_residuals} residuals "
                 f"and {dof_rank} parameters",
-            )  # fmt: skip
+            )
         sigma2 = 2.0 * cost / dof
     elif isinstance(residual_variance, str):
         raise ValueError(

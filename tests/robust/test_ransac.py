@@ -137,13 +137,24 @@ def test_ransac_local_optimization_lowers_the_cost(rng):
 
 def test_ransac_all_samples_degenerate():
     """Coincident points: every sample is degenerate, skipped and counted."""
-    points = np.ones((20, 2))
+    points = np.ones((40, 2))  # C(40, 2) = 780 samples: a random search, not exhaustive
     result = ransac(LineEstimator(points), threshold=0.01, rng=0, max_iterations=200)
     assert not result.success
     assert "degenerate" in result.reason
     assert result.num_degenerate == result.num_iterations == 200
     assert result.model is None and not result.inlier_mask.any()
     assert math.isinf(result.score)
+
+
+def test_ransac_searches_small_problems_exhaustively(rng):
+    """A problem of at most a few hundred distinct samples draws each once: the best is found."""
+    x = np.linspace(-1.0, 1.0, 9)
+    points = np.r_[np.c_[x, 0.5 * x + 0.1], rng.uniform(-1.0, 1.0, (3, 2))]
+    result = ransac(LineEstimator(points), threshold=1e-6, rng=rng, max_iterations=10_000)
+    assert result.num_iterations == math.comb(12, 2) and result.confidence == 1.0
+    assert result.success and result.inlier_mask[:9].all()
+    capped = ransac(LineEstimator(points), threshold=1e-6, rng=rng, max_iterations=30)
+    assert capped.num_iterations <= 30
 
 
 def test_ransac_too_few_inliers(rng):

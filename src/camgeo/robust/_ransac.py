@@ -15,6 +15,7 @@ See docs/solvers.md, "The RANSAC engine" (the protocol with a sample estimator, 
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
@@ -36,6 +37,8 @@ ESTIMATOR_MAX_LOG10_NFA = -2.0
 # overshoot the stopping point by up to a batch.
 _FIRST_BATCH = 64
 _MIN_BATCH = 16
+# Problems with at most this many distinct minimal samples are searched exhaustively.
+_EXHAUSTIVE = 300
 _MAX_BATCH = 512
 # Early rejection: hypotheses are scored on growing prefixes of a random permutation of the
 # data (these many points), and after each, those whose inlier count is below the ALPHA
@@ -367,10 +370,20 @@ class _Search:
         self.needed = math.inf
         self.drawn = self.num_models = self.num_degenerate = 0
         self.num_rejected = self.num_lo = 0
+        self.exhaustive = False
 
     def run(self, confidence: float, max_iterations: int, min_iterations: int) -> None:
         """Draw batches of minimal samples until the stopping rule holds."""
         n, m = self.n, self.m
+        total = math.comb(n, m)
+        if total <= min(_EXHAUSTIVE, max_iterations):
+            # A small problem: every sample once, in a random order; the search is complete.
+            samples = np.array(list(itertools.combinations(range(n), m)), dtype=np.int64)
+            samples = samples[self.rng.permutation(total)]
+            for start in range(0, total, _MAX_BATCH):
+                self._draw(samples[start : start + _MAX_BATCH], confidence)
+            self.exhaustive = True
+            return
         while self.drawn < max_iterations and (
             self.drawn < min_iterations or self.drawn < self.needed
         ):
@@ -380,23 +393,26 @@ class _Search:
                 wanted = math.ceil(max(self.needed, min_iterations)) - self.drawn
                 size = min(max(wanted, _MIN_BATCH), _MAX_BATCH)
             size = min(size, max_iterations - self.drawn)
-            samples = draw_samples(self.rng, n, m, size)
-            self.drawn += size
-            hypotheses, degenerate = _valid_models(self.estimator, samples)
-            self.num_degenerate += degenerate
-            self.num_models += len(hypotheses)
+            self._draw(draw_samples(self.rng, n, m, size), confidence)
+
+    def _draw(self, samples: np.ndarray, confidence: float) -> None:
+        """Solve, score and consider one batch of samples (S, m)."""
+        self.drawn += len(samples)
+        hypotheses, degenerate = _valid_models(self.estimator, samples)
+        self.num_degenerate += degenerate
+        self.num_models += len(hypotheses)
+        if len(hypotheses) == 0:
+            return
+        if self.early_rejection:
+            hypotheses, dropped = _bail_out(
+                self.score_fn, hypotheses, self.order, self.best_raw_count, self.n, self.t2
+            )
+            self.num_rejected += dropped
             if len(hypotheses) == 0:
-                continue
-            if self.early_rejection:
-                hypotheses, dropped = _bail_out(
-                    self.score_fn, hypotheses, self.order, self.best_raw_count, n, self.t2
-                )
-                self.num_rejected += dropped
-                if len(hypotheses) == 0:
-                    continue
-            if self._consider(hypotheses):
-                self.best_count = int(np.count_nonzero(self.best_mask))
-                self.needed = required_iterations(self.best_count, n, m, confidence)
+                return
+        if self._consider(hypotheses):
+            self.best_count = int(np.count_nonzero(self.best_mask))
+            self.needed = required_iterations(self.best_count, self.n, self.m, confidence)
 
     def _consider(self, hypotheses: np.ndarray) -> bool:
         """Score a batch's hypotheses, refit the most promising; whether the best changed."""
@@ -462,7 +478,9 @@ class _Search:
         """The best model, or the reason it is no success, with the counts of the run."""
         n, m, best_count = self.n, self.m, self.best_count
         found = self.best_model is not None
-        drawn_enough = self.drawn >= self.needed and self.drawn >= min_iterations
+        drawn_enough = self.exhaustive or (
+            self.drawn >= self.needed and self.drawn >= min_iterations
+        )
         stop_reason = "confidence" if drawn_enough else "max_iterations"
         reason = _failure(
             self.estimator,
@@ -479,7 +497,9 @@ class _Search:
         log10_nfa = math.inf if not found else math.nan
         if found and self.p0 is not None:
             log10_nfa = _log10_nfa(self.best_raw_count, n, m, self.p0, self.num_models)
-        reached = achieved_confidence(best_count, n, m, self.drawn) if found else 0.0
+        reached = 0.0
+        if found:
+            reached = 1.0 if self.exhaustive else achieved_confidence(best_count, n, m, self.drawn)
         if not reason and require_confidence and reached < confidence:
             reason = (
                 f"the search stopped at max_iterations={max_iterations} before reaching its "

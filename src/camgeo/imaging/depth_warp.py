@@ -266,108 +266,60 @@ def warp_view_inverse(
 ):
     """Synthesize the destination view from the source image and the destination's depth.
 
-    Every destination pixel centre is backprojected with its depth, moved into
-    the source camera's frame, projected with the source camera's model
-    (distortion and fisheye included) and the source image is sampled there.
+    Each destination pixel is backprojected with its depth, moved into the source
+    frame, projected by the source camera and sampled there. Pixels are ``(x, y)``.
 
     Parameters
     ----------
     image_src : ndarray (H_src, W_src) or (H_src, W_src, C); or Tensor (..., C, H_src, W_src)
-        The source image, any integer or floating dtype; NumPy channels-last,
-        torch channels-first with leading batch axes.
+        The source image, any integer or floating dtype.
     depth_dst : ndarray, shape (..., H, W); or Tensor, shape (..., 1, H, W) or (..., H, W)
-        The destination view's depth per pixel, in the length unit of the
-        poses: z in the destination camera frame (``depth_kind="z"``) or the
-        distance along the pixel's ray (``"range"``). 0, negative and NaN mean
-        "no depth": those pixels are masked, never an error. Same backend as
-        ``image_src``; its batch axes broadcast with the image's and the cameras'.
+        The destination's depth per pixel, in the poses' length unit. 0, negative
+        and NaN mean "no depth" (masked). Batch axes broadcast with the image's.
     camera_src, camera_dst : Camera
-        The cameras of the two views; batched cameras (model params (B, P), a
-        pose of shape (B,)) broadcast with the images. ``image_size``, where
-        known, must be ``(W_src, H_src)`` and ``(W, H)``.
+        The cameras; ``image_size``, where known, ``(W_src, H_src)`` and ``(W, H)``.
     src_from_dst : Pose, optional
-        Maps destination-frame points into the source frame. When given, the
-        cameras' own poses (``cam_from_world``) are not used. When None, it is
+        Maps destination-frame points into the source frame. None (default):
         ``camera_src.cam_from_world @ camera_dst.world_from_cam``.
     depth_kind : {"z", "range"}
-        What ``depth_dst`` holds. Fisheye cameras, whose rays may point
-        sideways or backwards, need ``"range"``.
+        z in the destination frame, or distance along the ray (fisheye needs it).
     interpolation : {"bilinear", "nearest"}
-        How the source image is sampled (see :func:`~camgeo.imaging.sample_image`).
+        As in :func:`~camgeo.imaging.sample_image`.
     padding : {"constant", "edge", "mask"}
-        Values near and outside the source image's border, as in
-        :func:`~camgeo.imaging.sample_image`; the validity mask is returned
-        for every padding.
+        As in :func:`~camgeo.imaging.sample_image`; the mask is always returned.
     fill : float
         The value of invalid pixels (and of the border for ``"constant"``).
     exact : bool
-        Torch only. False (default): bilinear sampling of a floating image
-        whose dtype is the geometry's, with ``"edge"``, ``"mask"`` or
-        ``"constant"`` padding and ``fill=0``, runs in torch's own
-        ``grid_sample`` kernel (``align_corners=True``), which agrees with
-        the exact kernel to the rounding of its coordinate normalization
-        (about ``W * eps`` px). True: always camgeo's exact array-API
-        kernel, the reference (``tests/imaging/test_depth_warp.py`` holds
-        the two together).
+        Torch only: True forces camgeo's exact kernel over ``grid_sample``.
 
     Returns
     -------
     warped : ndarray, shape batch + (H, W) (+ (C,)); or Tensor, shape batch + (C, H, W)
-        The source image seen from the destination camera, in the image's
-        dtype; ``batch`` is the broadcast of the image's, the depth's, the
-        cameras' and the pose's batch shapes.
+        The source image seen from the destination camera, in the image's dtype.
     valid : same backend, bool, shape batch + (H, W)
-        True where the pixel has a depth, its point lies in the source
-        camera's field of view (in front of a pinhole camera) and projects
-        into the source image (bilinear: the closed box ``[-0.5, W_src - 0.5]
-        x [-0.5, H_src - 0.5]``). Pixels without a depth or outside the source
-        camera's field of view hold ``fill``; those that project outside the
-        source image hold what ``padding`` says (``fill`` for ``"mask"``, the
-        edge pixels for ``"edge"``). Occlusions are
-        not detected: a point hidden from the source camera takes the colour
-        of what hides it.
+        True where the pixel has a depth, lies in the source camera's field of
+        view and projects into the source image. Occlusions are not detected.
 
     Raises
     ------
     ValueError
-        If an image or depth has a wrong shape or is empty, a camera's image
-        size does not match its image, the batch shapes do not broadcast, a
-        pose or a camera's parameters hold NaN or infinities, or an option is
-        not one of its choices.
+        If a shape, an image size or an option is wrong, the batch shapes do not
+        broadcast, or a pose or camera is not finite.
     TypeError
-        If the image or the depth is not a real-valued array, they are on
-        different backends, or a camera or pose has the wrong type.
-
-    Notes
-    -----
-    Torch: differentiable with respect to the (floating) image, the depth,
-    the poses (e.g. ``src_from_dst = Pose.exp(twist)``) and the cameras'
-    model parameters, batched over ``(B, C, H, W)``, on any device. Bilinear
-    sampling is differentiable in the sampled coordinates (one-sided at
-    integer coordinates); nearest sampling is piecewise constant, so its
-    gradient with respect to the depth, the pose and the intrinsics is zero,
-    and only the image gets a gradient. The geometry runs in float64 unless
-    the depth is float32 and the image is not float64.
-
-    With ``interpolation="bilinear"`` and ``padding="constant"``, ``fill=0``
-    this is Kornia's ``warp_frame_depth`` (``grid_sample`` with
-    ``align_corners=True``, ``padding_mode="zeros"``) for pinhole cameras,
-    generalized to any camera model and to a mask.
+        If the image or depth is not real-valued or on another backend, or a
+        camera or pose has the wrong type.
 
     Examples
     --------
-    >>> import numpy as np
     >>> from camgeo.camera import create_camera
     >>> camera = create_camera(fx=10.0, image_size=(4, 3))
     >>> image = np.arange(12.0).reshape(3, 4)
     >>> src_from_dst = Pose(np.eye(3), [0.2, 0.0, 0.0])   # 1 px to the right at depth 2
     >>> warped, valid = warp_view_inverse(image, np.full((3, 4), 2.0), camera, camera, src_from_dst)
-    >>> warped
-    array([[ 1.,  2.,  3.,  0.],
-           [ 5.,  6.,  7.,  0.],
-           [ 9., 10., 11.,  0.]])
-    >>> valid.all(axis=0)
-    array([ True,  True,  True, False])
+    >>> warped[0], valid[0]
+    (array([1., 2., 3., 0.]), array([ True,  True,  True, False]))
+
+    See docs/warping.md, "warp_view_inverse".
     """
     _s.check_options(interpolation, padding)
     fill = _s.check_fill(fill)
@@ -471,13 +423,9 @@ def warp_view_forward(
 ):
     """Splat every source pixel into the destination camera, nearest surface first (z-buffer).
 
-    Each source pixel centre is backprojected with its depth, moved into the
-    destination frame, projected with the destination camera's model and
-    lands on the nearest destination pixel. Where several land on one, the
-    point nearest to the destination camera wins (a z-buffer on the distance
-    from its centre); of equally near ones, the first in raster order.
-    Destination pixels that no source pixel reaches are holes, which the
-    inverse warp (:func:`warp_view_inverse`) does not have.
+    Each source pixel is backprojected with its depth, moved into the
+    destination frame and lands on the nearest destination pixel; the point
+    nearest the destination camera wins. Unreached pixels are holes.
 
     Parameters
     ----------
@@ -512,27 +460,18 @@ def warp_view_forward(
         As for :func:`warp_view_inverse`; also if ``image_src`` and ``depth_src``
         differ in size.
 
-    Notes
-    -----
-    Vectorized: the z-buffer is two scatter-minimum passes (``np.minimum.at``;
-    torch ``scatter_reduce``), the distance first, then the raster order among
-    the nearest, so the result has no ties left and is deterministic. Torch:
-    differentiable with respect to the image only (which pixel lands where is
-    discrete).
-
     Examples
     --------
-    A shift of 0.2 moves a pixel 1 px at depth 2 and 2 px at depth 1, so the
-    near pixel (11) and the one after it (12) land on the same destination
-    pixel, and the near one wins; the pixels they left are holes:
+    The near pixel (11) and the one after it (12) land on one pixel; 11 wins:
 
-    >>> import numpy as np
     >>> from camgeo.camera import create_camera
     >>> row = create_camera(fx=10.0, image_size=(4, 1))
     >>> depth = np.array([[2.0, 1.0, 2.0, 2.0]])
     >>> shift = Pose(np.eye(3), [0.2, 0.0, 0.0])
     >>> warp_view_forward(np.array([[10.0, 11.0, 12.0, 13.0]]), depth, row, row, shift)
     (array([[ 0., 10.,  0., 11.]]), array([[False,  True, False,  True]]))
+
+    See docs/warping.md, "warp_view_forward".
     """
     fill = _s.check_fill(fill)
     xp, image, depth, pose, dtype, device, (width, height), src_size = _prepare(

@@ -627,102 +627,51 @@ def sample_image(
     Parameters
     ----------
     image : ndarray, shape (H, W) or (H, W, C); or Tensor, shape (..., C, H, W)
-        The image, any number of channels, any integer or floating dtype
-        (bool and complex are refused). NumPy images are channels-last, torch
-        images channels-first with any leading batch axes. Its values are not
-        checked: NaN pixels propagate to every bilinear sample whose 2x2
-        footprint holds them, also at weight zero (as in cv2.remap).
+        Any integer or floating dtype (not bool or complex); NumPy channels-last,
+        torch channels-first with leading batch axes. NaN pixels propagate.
     pixels : array_like, shape (..., 2)
-        ``(x, y)`` sample positions in pixels of ``image``: ``x`` the column
-        to the right, ``y`` the row downwards, integer values at pixel centres,
-        ``(0, 0)`` the centre of the top-left pixel. Must be finite (see
-        ``check_finite``). For a
-        NumPy image every leading axis is a sample axis. For a torch image
-        ``(..., C, H, W)`` with ``k`` batch axes, the first ``k`` axes of
-        ``pixels`` are batch axes that broadcast with the image's, and the rest
-        are sample axes: a batch ``(B, C, H, W)`` takes per-item grids
-        ``(B, H_out, W_out, 2)`` or lists ``(B, N, 2)``; one grid for every item
-        is ``(1, H_out, W_out, 2)``. A torch image takes NumPy or list pixels
-        (moved to its device); a NumPy image refuses torch pixels.
+        Finite ``(x, y)`` positions: ``x`` the column, ``y`` the row, integers at
+        pixel centres, ``(0, 0)`` the top-left centre. Torch: the first ``k`` axes
+        broadcast with the image's ``k`` batch axes; the rest are sample axes.
     interpolation : {"bilinear", "nearest"}
-        ``"nearest"`` takes pixel ``(round(x), round(y))``, rounding half to
-        even as cv2.remap does (0.5 -> 0, 1.5 -> 2, 2.5 -> 2, -0.5 -> 0).
-        ``"bilinear"`` weights the four surrounding pixel centres.
+        ``"nearest"`` rounds half to even, as cv2.remap does.
     padding : {"constant", "edge", "mask"}
-        Values outside the image. ``"constant"``: the image is extended by
-        ``fill`` (cv2's ``BORDER_CONSTANT``): a bilinear sample within one
-        pixel of the outer pixel centres blends the edge pixels with ``fill``.
-        ``"edge"``: extended by its edge pixels (``BORDER_REPLICATE``): a
-        sample outside takes the value of the nearest edge point. ``"mask"``:
-        as ``"edge"`` inside the image's box, ``fill`` outside it, and the
-        validity mask is returned beside the values.
+        Outside the image: ``fill`` (``BORDER_CONSTANT``), the edge pixels
+        (``BORDER_REPLICATE``), or ``fill`` and a validity mask.
     fill : float
-        The value outside the image for ``"constant"`` and ``"mask"``;
-        converted to the image's dtype first (rounded half to even and clipped
-        for integer images), as cv2 converts its border value.
+        The outside value for ``"constant"`` and ``"mask"``, in the image's dtype.
     output_dtype : {None, "float32", "float64"} or the matching dtype
-        None: the image's dtype; integer images are rounded half to even and
-        clipped to their range after bilinear interpolation. A float dtype
-        returns the unrounded values in that dtype.
+        None: the image's dtype (integers rounded half to even, then clipped).
     exact : bool
-        NumPy images only: False (default) uses cv2.remap where it applies
-        (uint8, uint16, int16 and float32 images of at most 4 channels and
-        sides below 32767, output in the image's dtype or float32); True, or
-        any other image, uses the exact NumPy kernel. Torch is always exact.
+        NumPy only: False (default) uses cv2.remap where it applies; True, the
+        exact kernel. Torch is always exact.
     check_finite : bool
         Refuse NaN and infinite pixels (default). False skips that scan.
 
     Returns
     -------
-    values : ndarray, shape pixels.shape[:-1] (+ (C,) for (H, W, C) images); or
-        Tensor, shape broadcast(image batch, pixels batch) + (C,) + sample shape
-        The samples, in the image's dtype unless ``output_dtype`` says
-        otherwise, on the image's device.
+    values : ndarray, shape pixels.shape[:-1] (+ (C,)); or Tensor, shape
+        broadcast(image batch, pixels batch) + (C,) + sample shape
+        The samples, in the image's dtype unless ``output_dtype`` says otherwise.
     valid : same backend, bool, shape that of ``values`` without C
-        Only with ``padding="mask"``: True where the sample lies in the image.
-        For bilinear: in the closed box ``-0.5 <= x <= W - 0.5`` and
-        ``-0.5 <= y <= H - 0.5``; for nearest: where the rounded pixel exists
-        (the same box, except where half-to-even rounding sends ``W - 0.5``
-        out). Invalid samples hold ``fill``.
+        Only with ``padding="mask"``: True inside ``[-0.5, W - 0.5] x [-0.5, H - 0.5]``.
 
     Raises
     ------
     ValueError
-        If ``image`` or ``pixels`` has a wrong shape or is empty, a pixel is
-        NaN or infinite, a name is not one of the choices, ``fill`` is not
-        finite, or the batch shapes do not broadcast.
+        If a shape is wrong or empty, a pixel or ``fill`` is not finite, an option
+        is not one of its choices, or the batch shapes do not broadcast.
     TypeError
-        If ``image`` is not a real-valued array, ``fill`` is not a number, or
-        ``pixels`` is a torch tensor for a NumPy image.
-
-    Notes
-    -----
-    Convention:
-
-    - Pixels are ``(x, y)`` = (column, row) with integer coordinates at pixel
-      centres (OpenCV's convention); sizes are ``(width, height)``.
-    - Bilinear: with ``x0 = floor(x)``, ``a = x - x0`` (and ``y0``, ``b``),
-      ``v = (1-a)(1-b) I[y0, x0] + a(1-b) I[y0, x0+1] + (1-a)b I[y0+1, x0]
-      + ab I[y0+1, x0+1]``, in float32 (float64 for float64 inputs and for
-      integer images of 4 bytes or more). Integer images are rounded half to
-      even (NumPy's and torch's ``round``), then clipped.
-    - Torch: differentiable with respect to (floating) images and, for
-      bilinear, the pixels; nearest sampling has a zero gradient in the pixels.
-    - The cv2.remap path (``exact=False``) is within ``(dx + dy) / 64`` of the
-      exact kernel, ``dx``, ``dy`` the largest neighbour differences of the
-      2x2 footprint. See docs/warping.md, "sample_image: gradients and the
-      cv2.remap path".
+        If ``image`` is not real-valued, ``fill`` is not a number, or ``pixels``
+        is a torch tensor for a NumPy image.
 
     Examples
     --------
     >>> image = np.array([[0, 10], [20, 30]], dtype=np.uint8)
     >>> sample_image(image, [[0.5, 0.5], [0.0, 1.0], [1.0, 0.25]])
     array([15, 20, 15], dtype=uint8)
-    >>> sample_image(image, [[0.5, 0.5]], interpolation="nearest")
-    array([0], dtype=uint8)
-    >>> values, valid = sample_image(image, [[-0.5, 0.0], [2.0, 0.0]], padding="mask", fill=255)
-    >>> values, valid
-    (array([  0, 255], dtype=uint8), array([ True, False]))
+
+    See docs/warping.md, "sample_image".
     """
     check_options(interpolation, padding)
     fill = check_fill(fill)

@@ -159,16 +159,13 @@ def warp_image_inverse(
         The source image, any integer or floating dtype.
     dst_from_src : array_like, shape (..., 3, 3)
         Maps homogeneous source pixels to destination pixels, ``p_dst ~
-        dst_from_src @ p_src`` (rotation, translation, scale, affine or
-        homography; any scale). Must be invertible. Batch axes broadcast
+        dst_from_src @ p_src`` (any scale); invertible. Batch axes broadcast
         with a torch image's; with a NumPy image they lead the output.
     output_size : (int, int)
         ``(width, height)`` of the destination image, in pixels.
     interpolation, padding, fill, output_dtype, exact, check_finite
         As for :func:`~camgeo.imaging.sample_image` (``check_finite`` checks
-        ``dst_from_src``). Destination pixels whose source point lies at
-        infinity (on the line ``dst_from_src`` sends to infinity) take
-        ``fill`` under every padding and are invalid under ``"mask"``.
+        ``dst_from_src``). Pixels whose source point is at infinity take ``fill``.
 
     Returns
     -------
@@ -190,28 +187,6 @@ def warp_image_inverse(
         If ``image`` is not a real-valued array, or a NumPy image comes with
         a torch transform.
 
-    Notes
-    -----
-    Convention:
-
-    - ``warp_image_inverse(image, H, (w, h))`` computes what
-      ``cv2.warpPerspective(image, H, (w, h))`` computes (no
-      ``WARP_INVERSE_MAP`` flag: OpenCV inverts ``H`` itself), and what
-      ``cv2.warpPerspective(image, inv(H), (w, h), flags=WARP_INVERSE_MAP)``
-      computes; within the cv2.remap tolerance of ``sample_image`` for the
-      fast path, exactly bilinear otherwise.
-    - NumPy fast path (``exact=False`` where cv2.remap applies): with
-      ``"constant"`` or ``"edge"`` padding and no destination pixel mapped to
-      infinity, ``cv2.warpAffine`` / ``cv2.warpPerspective`` with
-      ``WARP_INVERSE_MAP`` and ``inv(dst_from_src)``; otherwise the map is
-      built and sampled with cv2.remap. Both quantize coordinates to 1/32 px
-      at most: the tolerance :func:`~camgeo.imaging.sample_image` states.
-    - The sign of the mapped ``w`` is not examined (as in OpenCV and
-      ``apply_homography``): for a homography whose horizon crosses the
-      destination, the pixels beyond it show the source point-mirrored.
-    - Torch: differentiable with respect to the image and ``dst_from_src``
-      (for bilinear interpolation).
-
     Examples
     --------
     >>> from camgeo.homogeneous import translation_2d
@@ -220,6 +195,8 @@ def warp_image_inverse(
     array([[ 0,  0,  1,  2],
            [ 0,  4,  5,  6],
            [ 0,  8,  9, 10]], dtype=uint8)
+
+    See docs/warping.md, "warp_image_inverse".
     """
     _s.check_options(interpolation, padding)
     fill, output_kind, (width_out, height_out), xp, image, layout, matrix, batch = _prepare(
@@ -372,14 +349,9 @@ def warp_image_forward(
     output_size : (int, int)
         ``(width, height)`` of the destination image, in pixels.
     interpolation : {"nearest", "bilinear"}
-        ``"nearest"``: each source pixel lands on the destination pixel
-        ``(round(x), round(y))`` (half to even, as in sampling); where several
-        land on one, the one whose mapped centre lies closest to the
-        destination pixel centre wins, and of those at the same distance the
-        first in raster order (row by row, then column). ``"bilinear"``: each
-        source pixel is spread over the four destination pixels around it with
-        bilinear weights; each destination pixel is the weighted mean of what
-        it received.
+        ``"nearest"``: each source pixel lands on the nearest destination
+        pixel, the closest mapped centre winning collisions. ``"bilinear"``:
+        spread over four pixels, each the weighted mean of what it received.
     fill : float
         The value of holes, converted to the image's dtype as in sampling.
     output_dtype : {None, "float32", "float64"} or the matching dtype
@@ -394,26 +366,13 @@ def warp_image_forward(
         The destination image, in the source's dtype unless ``output_dtype``
         says otherwise (integer images: bilinear means rounded half to even).
     weight : same backend, float, shape that of ``warped`` without C
-        The weight each destination pixel received: for ``"nearest"`` the
-        number of source pixels that landed on it (above 1 where the
-        transform shrinks), for ``"bilinear"`` the sum of their bilinear
-        weights. 0 marks a hole. float64, or float32 for float32 and smaller
-        inputs.
+        The count (``"nearest"``) or bilinear weight sum each destination
+        pixel received; 0 marks a hole. float64, or float32 for small inputs.
 
     Raises
     ------
     ValueError, TypeError
         As for :func:`warp_image_inverse`.
-
-    Notes
-    -----
-    Vectorized: the collisions of ``"nearest"`` are resolved with two
-    scatter-minimum passes (``np.minimum.at``; torch ``scatter_reduce``), the
-    sums of ``"bilinear"`` with ``np.bincount`` / torch ``index_add``. The
-    result is deterministic (the nearest rule has no ties left; the bilinear
-    sums may differ by rounding between devices). Torch: the ``"bilinear"``
-    result is differentiable with respect to the image and ``dst_from_src``,
-    the ``"nearest"`` one with respect to the image.
 
     Examples
     --------
@@ -427,6 +386,8 @@ def warp_image_forward(
            [0, 0, 0, 0]], dtype=uint8)
     >>> int((weight == 0).sum())  # holes
     12
+
+    See docs/warping.md, "warp_image_forward".
     """
     check_choice("interpolation", interpolation, _s.INTERPOLATIONS)
     fill, output_kind, (width_out, height_out), xp, image, layout, matrix, batch = _prepare(

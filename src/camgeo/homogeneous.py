@@ -417,22 +417,19 @@ def homography_dlt(points_src, points_dst, *, check_finite=True):
     points_src : array_like, shape (..., N, 2)
         Points in the ``src`` frame (e.g. pixels of the source image), N >= 4.
     points_dst : array_like, shape (..., N, 2)
-        The corresponding points in the ``dst`` frame. Batch axes broadcast
-        with those of ``points_src``; each batch item is one independent fit
-        (e.g. thousands of 4-point RANSAC samples at once).
+        The corresponding points in the ``dst`` frame. Batch axes broadcast;
+        each batch item is one independent fit.
     check_finite : bool, optional
         Refuse NaN and infinities (default). False skips the check for speed.
 
     Returns
     -------
     dst_from_src : ndarray or Tensor, shape broadcast(batch) + (3, 3)
-        The homography, ``p_dst ~ dst_from_src @ p_src``, scaled so that
-        ``H[2, 2] = 1`` where ``|H[2, 2]| > sqrt(eps) ||H||_F``; otherwise (the
-        ``src`` origin maps close to infinity) scaled to unit Frobenius norm
-        with ``H[2, 2] >= 0``. Where ``valid`` is False it holds a finite
-        matrix that must not be used.
+        The homography, ``p_dst ~ dst_from_src @ p_src``, scaled to
+        ``H[2, 2] = 1`` (unit norm where that is near 0). Not to be used where
+        ``valid`` is False.
     valid : ndarray or Tensor of bool, shape broadcast(batch)
-        False for a degenerate configuration (see Notes).
+        False for a degenerate configuration (repeated or collinear points).
 
     Raises
     ------
@@ -443,34 +440,7 @@ def homography_dlt(points_src, points_dst, *, check_finite=True):
 
     Notes
     -----
-    Algorithm (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., alg.
-    4.2): each point set is normalized by a similarity ``T`` that moves its
-    centroid to the origin and makes its mean distance to it ``sqrt(2)``;
-    each correspondence gives two rows of the linear system ``A h = 0``
-    (``A`` is 2N x 9, ``h`` the row-major entries of the normalized
-    homography); ``h`` is the right singular vector of the smallest singular
-    value (exact for N = 4, least squares on the algebraic error for N > 4);
-    then ``dst_from_src = inv(T_dst) @ H_normalized @ T_src``. For N = 4 the
-    8 x 9 system is padded with a zero row so that one batched SVD serves.
-
-    Degeneracy, with ``rtol = sqrt(eps)`` (1.5e-8 for float64, 3.5e-4 for
-    float32), is detected in the normalized coordinates, where the scale is
-    1 by construction; ``valid`` is False where any of these holds:
-
-    - repeated points: the mean distance of a point set to its centroid is
-      ``<= rtol`` times its largest absolute coordinate;
-    - for N = 4, three collinear points in either set: twice the area of one
-      of the four triangles is ``<= rtol``;
-    - a rank-deficient system (all points collinear, repeated
-      correspondences, several solutions): the second smallest singular
-      value of ``A`` is ``<= rtol`` times the largest;
-    - a singular solution (data no invertible homography can fit, such as
-      collinear points mapped to non-collinear ones):
-      ``|det(H_normalized)| <= rtol / sqrt(27)`` (``H_normalized`` has unit
-      norm; ``sqrt(27)`` makes the identity score 1).
-
-    The result is differentiable (torch) where the configuration is not
-    degenerate and the singular values of ``A`` are distinct.
+    Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., alg. 4.2.
 
     Examples
     --------
@@ -483,6 +453,8 @@ def homography_dlt(points_src, points_dst, *, check_finite=True):
     array([[2., 0., 3.],
            [0., 2., 3.],
            [0., 0., 1.]])
+
+    See docs/warping.md, "homography_dlt".
     """
     xp, (src, dst), sizes = as_float_arrays(
         {"points_src": (points_src, "(..., N, 2)"), "points_dst": (points_dst, "(..., N, 2)")},

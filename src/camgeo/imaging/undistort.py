@@ -245,43 +245,29 @@ def undistortion_maps(
 ) -> UndistortionMaps:
     """The maps that resample images of ``camera`` as ``new_camera`` would see them.
 
-    For each pixel of ``new_camera``: its ray (``new_camera.model.unproject``),
-    rotated into the source camera's frame by ``src_cam_from_new_cam``, then
-    projected by ``camera.model.project`` to the source pixel that sees it.
-    Any model into any other: an undistorted pinhole new camera removes the
-    distortion, a rotated one is a virtual camera turned about the source's
-    centre, a fisheye new camera re-distorts.
+    Each ``new_camera`` pixel's ray is rotated into the source frame and
+    projected by ``camera``: any model into any other (undistort, rotate,
+    re-distort). Pixels are ``(x, y)``; sizes ``(width, height)``.
 
     Parameters
     ----------
     camera : Camera
-        The source camera (whose images will be resampled), one camera with
-        an ``image_size``. Its pose plays no part.
+        The source camera (one, unbatched), with an ``image_size``; pose unused.
     new_camera : Camera, optional
-        The output camera, one camera with an ``image_size`` (the size of the
-        output images). Default: the pinhole camera with ``camera``'s ``K``
-        (skew included, no distortion) and image size, as OpenCV's
-        ``initUndistortRectifyMap`` with ``newCameraMatrix = cameraMatrix``.
-        Its pose plays no part.
+        The output camera, with an ``image_size``; pose unused. Default: the
+        pinhole camera with ``camera``'s ``K`` and size, no distortion.
     src_cam_from_new_cam : array_like (3, 3) or Pose, optional
-        The rotation from the new camera's frame to the source camera's,
-        ``ray_src = R @ ray_new``: a rotation matrix, or a ``Pose`` whose
-        translation is zero (to rounding: ``camera.cam_from_world @
-        new_camera.world_from_cam`` for two cameras with one centre).
-        Identity when not given. OpenCV's ``R`` is its inverse (transpose).
+        ``ray_src = R @ ray_new``: a rotation, or a ``Pose`` with zero
+        translation. Identity by default. OpenCV's ``R`` is its transpose.
     check_finite : bool
         Refuse a non-finite rotation matrix.
 
     Returns
     -------
     maps : UndistortionMaps
-        NumPy float32 maps ``map_x``, ``map_y`` (height, width) for NumPy
-        cameras (computed in float64, rounded once); maps in the cameras' own
-        dtype and device, differentiable with respect to their parameters, for
-        torch cameras. ``valid`` (height, width) is False where the output
-        pixel's ray has no source pixel (outside the source's field of view,
-        past the fold of either lens); ``in_image`` where the source pixel
-        also lies in the source image.
+        Float32 ``map_x``, ``map_y`` (height, width) for NumPy cameras; torch
+        maps in the cameras' dtype, differentiable. ``valid``: the ray has a
+        source pixel; ``in_image``: that pixel lies in the source image.
 
     Raises
     ------
@@ -291,19 +277,6 @@ def undistortion_maps(
         If a camera is batched or has no ``image_size``, or the rotation is not a
         rotation (shape, orthonormality, determinant, a non-zero translation).
 
-    Notes
-    -----
-    OpenCV's ``cv2.initUndistortRectifyMap`` (and ``cv2.fisheye``'s) computes
-    the same map for a pinhole new camera: it does not invert the distortion
-    either, but evaluates the forward model at the new camera's rays, so the
-    two maps agree to float32 rounding where both are valid
-    (``tests/reference/test_opencv_undistort_image.py``). They differ where
-    the ray has no source: OpenCV evaluates its polynomial past the fold and
-    behind the camera (after a rotation) and returns pixels that show
-    content from elsewhere; here those entries are invalid. ``cv2.fisheye``
-    computes the angle as ``atan(r / z)``; here it is ``atan2(r, z)``, so a
-    rotated virtual camera sees what a fisheye images beyond 90 degrees.
-
     Examples
     --------
     >>> from camgeo.camera import create_camera
@@ -311,11 +284,9 @@ def undistortion_maps(
     >>> maps = undistortion_maps(camera)
     >>> maps.map_x.shape, maps.map_x.dtype, bool(maps.valid.all())
     ((480, 640), dtype('float32'), True)
-    >>> print(round(float(maps.map_x[239, 0]), 3))  # the left edge of the undistorted image
-    61.153
-    >>> maps
-    UndistortionMaps(NumPy float32, source_size=(640, 480), output_size=(640, 480), valid=100.0%, in_image=100.0%)
-    """  # noqa: E501
+
+    See docs/cameras.md, "undistortion_maps".
+    """
     camera = _check_camera("camera", camera)
     new_camera = (
         _undistorted_camera(camera)
@@ -849,24 +820,15 @@ def optimal_new_camera(
     camera : Camera
         The source camera (any model), with an ``image_size``.
     alpha : float in [0, 1], optional
-        0: every output pixel samples the source image between its outermost
-        pixel centres (no fill, no black border); 1: every source pixel
-        centre lands inside the output image (nothing lost, black borders).
-        Between: the focal lengths and principal point interpolate linearly,
-        as OpenCV does.
+        0: no black border (a crop); 1: every source pixel kept (black
+        borders); between: linear, as OpenCV does.
     balance : float in [0, 1], optional
-        OpenCV's fisheye rule on the midpoints of the four image edges
-        (undistorted, their mean the new image centre): 0 puts the nearest
-        of them on its output edge, so the others lie outside (a crop); 1
-        the farthest, so all four are inside; between, the focal length
-        interpolates. For fisheyes seeing beyond 90 degrees, where ``alpha``
-        cannot keep every pixel.
+        OpenCV's fisheye rule on the four edge midpoints: 0 a crop, 1 all
+        four inside. For fisheyes beyond 90 degrees, where ``alpha`` fails.
     new_image_size : (int, int), optional
         ``(width, height)`` of the new camera; default ``camera.image_size``.
     src_cam_from_new_cam : array_like (3, 3) or Pose, optional
-        A rotation of the new camera (see :func:`undistortion_maps`): the
-        rectangles are found in the rotated frame, and the returned camera's
-        pose is ``camera``'s rotated by it.
+        A rotation of the new camera (see :func:`undistortion_maps`).
     fov_scale : float
         With ``balance``: the new focal length is divided by it (OpenCV's
         ``fov_scale``; above 1 widens the view).
@@ -884,17 +846,8 @@ def optimal_new_camera(
         If not exactly one of ``alpha`` and ``balance`` is given.
     ValueError
         If a value is out of range, ``camera`` has no image size, or
-        ``alpha > 0`` is asked of a camera whose image reaches 90 degrees or
-        more from the new camera's axis (a pinhole cannot keep those pixels:
-        use ``balance`` or ``alpha=0``).
-
-    Notes
-    -----
-    ``alpha`` maps the undistorted rectangles onto the new image's outermost
-    pixel centres, ``fx = (W' - 1) / width``, as OpenCV does, from the exactly
-    unprojected border pixels; ``balance`` follows OpenCV's fisheye rule in
-    camgeo's pixel convention. Where the two differ from OpenCV 5.1, and by
-    how much: docs/cameras.md, "optimal_new_camera and OpenCV".
+        ``alpha > 0`` is asked of a camera whose image reaches 90 degrees from
+        the new axis (use ``balance`` or ``alpha=0``).
 
     Examples
     --------
@@ -906,6 +859,8 @@ def optimal_new_camera(
     True
     >>> bool(undistortion_maps(camera, cropped).in_image.all())  # no black border
     True
+
+    See docs/cameras.md, "optimal_new_camera".
     """
     if (alpha is None) == (balance is None):
         raise TypeError("give exactly one of alpha and balance")

@@ -424,11 +424,8 @@ def convert_pose(b_from_a, *, src, dst, assume_valid: bool = False, check_finite
     Parameters
     ----------
     b_from_a : Pose or array_like, shape (..., 4, 4)
-        The pose, mapping coordinates in frame ``a`` to frame ``b``: a
-        :class:`~camgeo.lie.Pose` or homogeneous 4x4 matrices. A matrix may
-        be a reflection (det -1 block) when ``src`` pairs a left-handed with
-        a right-handed frame, as Unity's ``Camera.cameraToWorldMatrix``
-        (Unity world from an OpenGL camera) does.
+        Maps frame ``a`` coordinates to frame ``b``: a :class:`~camgeo.lie.Pose`
+        or 4x4 matrices (a reflection where ``src`` mixes handedness).
     src : pair of str or Convention
         ``(convention of b, convention of a)``: the to-frame first, in the
         order of the pose's name, as in ``Pose(..., frames=("world", "cam"))``.
@@ -449,36 +446,22 @@ def convert_pose(b_from_a, *, src, dst, assume_valid: bool = False, check_finite
     Raises
     ------
     ValueError
-        If ``dst`` pairs frames of opposite handedness: the result would map
-        a left-handed frame to a right-handed one, a reflection that no
-        rotation (so no rigid motion, no Pose) can be. Convert both frames to
-        the same handedness, and move points and meshes across with
-        :func:`convert_points` and :func:`convert_mesh`. Also if a Pose comes
-        with a mixed-handedness ``src``, if a matrix's determinant
-        contradicts ``src``, for a non-rigid matrix, or an unknown name.
+        If ``dst`` pairs frames of opposite handedness (no rigid motion can
+        be the result), a Pose comes with a mixed-handedness ``src``, a
+        matrix's determinant contradicts ``src`` or it is not rigid, or a
+        name is unknown.
     TypeError
         If ``src`` or ``dst`` is not a pair.
 
     Notes
     -----
-    With ``Cb = basis_change(dst[0], src[0])`` and
-    ``Ca = basis_change(src[1], dst[1])``, coordinates change as
-    ``p_b' = Cb p_b`` and ``p_a = Ca p_a'``, so::
-
-        b_from_a' = Cb @ b_from_a @ Ca     (R' = Cb R Ca, t' = Cb t)
-
-    (4x4 with ``Cb``, ``Ca`` padded by a 1). Frame origins do not move. The
-    determinant is ``det(Cb) det(R) det(Ca)``: it stays +1 when the
-    handedness changes on both sides or on neither; when exactly one side
-    changes handedness (for a rotation ``R``) it becomes -1 and the function
-    raises, as above.
+    ``b_from_a' = Cb @ b_from_a @ Ca`` with ``Cb = basis_change(dst[0], src[0])``,
+    ``Ca = basis_change(src[1], dst[1])``; frame origins do not move.
 
     Examples
     --------
-    A camera placed by a pyrender user (``world_from_cam`` with an OpenGL
-    camera frame), in camgeo's camera axes; the camera centre stays put:
+    An OpenGL camera's ``world_from_cam`` in camgeo's camera axes:
 
-    >>> import numpy as np
     >>> from camgeo.conventions import convert_pose
     >>> world_from_cam_gl = np.eye(4)
     >>> world_from_cam_gl[:3, 3] = [0.0, 0.0, 5.0]  # at z=5, looking down -z
@@ -487,10 +470,8 @@ def convert_pose(b_from_a, *, src, dst, assume_valid: bool = False, check_finite
            [ 0., -1.,  0.,  0.],
            [ 0.,  0., -1.,  5.],
            [ 0.,  0.,  0.,  1.]])
-    >>> convert_pose(np.eye(4), src=("unity", "unity"), dst=("opencv", "unity"))
-    Traceback (most recent call last):
-    ...
-    ValueError: convert_pose: dst=(opencv, unity) pairs a right-handed to-frame with a left-...
+
+    See docs/conventions.md, "convert_pose".
     """
     src_pair = _as_pair("src", src)
     dst_pair = _as_pair("dst", dst)
@@ -595,7 +576,7 @@ def convert_mesh(
         Vertex coordinates in the ``src`` convention. NumPy or torch.
     faces : array_like of int, shape (F, 3)
         Vertex indices of each triangle, front faces wound as the ``src``
-        software expects (see Notes). NumPy or torch.
+        software expects. NumPy or torch.
     src, dst : str or Convention
         The conventions (see :func:`convention`).
     normals : array_like, shape (..., M, 3), optional
@@ -622,21 +603,8 @@ def convert_mesh(
     TypeError
         If ``faces`` is not an integer array.
 
-    Notes
-    -----
-    Renderers take the face normal from the winding with the cross product
-    ``(v1 - v0) x (v2 - v0)`` of the coordinates and call a face "front"
-    when that normal points out of the surface. A reflection (det -1, a
-    change of handedness) negates this cross product of the new
-    coordinates while the true outward direction only changes coordinates,
-    so the winding must be reversed to keep front faces in front. This is
-    why the same outward triangle is counter-clockwise seen from outside in
-    right-handed software (OpenGL, pyrender, trimesh, Blender) and
-    clockwise in left-handed Unity.
-
     Examples
     --------
-    >>> import numpy as np
     >>> from camgeo.conventions import convert_mesh
     >>> vertices = np.array([[0.0, 0, 1], [1, 0, 1], [0, 1, 1]])
     >>> faces = np.array([[0, 1, 2]])
@@ -647,6 +615,8 @@ def convert_mesh(
            [ 0.,  1., -1.]])
     >>> faces_u
     array([[0, 2, 1]])
+
+    See docs/conventions.md, "convert_mesh".
     """
     src_c = convention(src, argument="src")
     dst_c = convention(dst, argument="dst")

@@ -365,14 +365,9 @@ def detect_corners(
         ``"classic"`` ``cv2.findChessboardCorners`` with ``cv2.cornerSubPix``;
         ``"auto"`` tries the first, then the second.
     refine_window : int, optional
-        The half window of the ``cv2.cornerSubPix`` refinement (its ``winSize``)
-        after the classic chessboard detector and the ChArUco detector; 0
-        keeps the detector's own corners. By default, within [2, 11] pixels:
-        0.4 times the smallest spacing of the corners found (classic
-        chessboard), or 0.75 times the white gap between a corner and the
-        nearest marker (ChArUco; OpenCV's own window reaches the markers of
-        boards with large markers seen small, which pulls corners by up to
-        0.25 px). ``cv2.findChessboardCornersSB`` refines its own corners.
+        The ``cv2.cornerSubPix`` half window (``winSize``) after the classic
+        and ChArUco detectors; 0 keeps their corners. Default: from the
+        corner spacing, within [2, 11] px (see the docs).
     min_corners : int
         ChArUco boards: fewer corners than this (>= 4) count as not found.
     progress : bool
@@ -393,8 +388,8 @@ def detect_corners(
         nor an array.
     ValueError
         For an unknown ``detector``, ``names`` of another length than
-        ``images``, ``min_corners < 4``, or an array of the wrong shape.
-        (A file that cannot be read is not an error: it is reported by name.)
+        ``images``, ``min_corners < 4``, or an array of the wrong shape
+        (an unreadable file is reported by name, not raised).
 
     Examples
     --------
@@ -404,9 +399,8 @@ def detect_corners(
     >>> result = detect_corners([picture.image, np.full((100, 100), 255, np.uint8)], board)
     >>> result.names, result.not_found
     (['image 0'], ['image 1'])
-    >>> error = result.pixels[0] - picture.pixels_of(board.points_target)
-    >>> bool(np.abs(error).max() < 0.05)
-    True
+
+    See docs/calibration.md, "detect_corners".
     """
     # OpenCV loads on first use: it costs about 50 ms to import
     import cv2

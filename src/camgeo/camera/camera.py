@@ -725,27 +725,19 @@ def create_camera(
     Parameters
     ----------
     model : str or CameraModel
-        A registry name (``"pinhole"``: OpenCV's pinhole model and its
-        distortion; ``"kannala_brandt"``: OpenCV's fisheye), or an existing
-        model, whose parameters are then checked (and no intrinsics keyword
-        may be given).
+        A registry name (``"pinhole"``, ``"kannala_brandt"``), or an existing
+        model to check (then no intrinsics keyword).
     image_size : (int, int), optional
         ``(width, height)`` in pixels, positive integers; None when unknown.
     fx, fy : float or array_like, shape (...)
         Focal lengths in pixels, > 0. ``fy`` defaults to ``fx`` (square pixels).
         Arrays make a batch of intrinsics (their shapes broadcast).
     cx, cy : float or array_like, shape (...)
-        Principal point in pixels (camgeo's convention: (0, 0) is the centre
-        of the top-left pixel), inside the image ``[-0.5, width - 0.5] x
-        [-0.5, height - 0.5]`` when the size is known. Default: the image
-        centre ``((width - 1) / 2, (height - 1) / 2)``.
+        Principal point in pixels ((0, 0) the top-left pixel centre), inside
+        the image. Default: ``((width - 1) / 2, (height - 1) / 2)``.
     distortion : array_like, shape (..., D), or mapping of str to float, optional
-        The model's distortion coefficients in its order: OpenCV's
-        ``k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tau_x tau_y]]]]`` for
-        ``"pinhole"`` (D one of 0, 4, 5, 8, 12, 14), ``k1 k2 k3 k4`` for
-        ``"kannala_brandt"``. A mapping gives some by name (``{"k1": -0.2}``),
-        the others zero (for the pinhole model, the shortest of OpenCV's
-        coefficient lists that holds them). None: no distortion.
+        The coefficients in the model's (OpenCV's) order, or some by name
+        (``{"k1": -0.2}``, the others zero). None: no distortion.
     skew : float or array_like, optional
         ``K[0, 1]`` in pixels; None (default) makes a model without a skew parameter.
     cam_from_world : Pose, optional
@@ -758,10 +750,8 @@ def create_camera(
     Raises
     ------
     ValueError
-        Naming the argument, what was expected and what was given: a focal
-        length <= 0, a NaN or infinite value, a coefficient count the model
-        does not have, an unknown coefficient name, an unknown model name (the
-        message lists the known ones), a principal point outside the image, a
+        A focal length <= 0, a non-finite value, a wrong coefficient count
+        or name, an unknown model, a principal point outside the image, or a
         missing ``fx`` (or ``cx, cy`` without an image size).
     TypeError
         An image size that is not two integers, a ``cam_from_world`` that is not a Pose.
@@ -772,14 +762,8 @@ def create_camera(
     ...                        distortion={"k1": -0.2, "k2": 0.05})
     >>> camera.model.param_names
     ('fx', 'fy', 'cx', 'cy', 'k1', 'k2', 'p1', 'p2')
-    >>> create_camera("pinhole", fx=-800.0, image_size=(1280, 720))
-    Traceback (most recent call last):
-    ...
-    ValueError: fx must be > 0; got -800
-    >>> create_camera("fisheye", fx=800.0, image_size=(1280, 720))
-    Traceback (most recent call last):
-    ...
-    ValueError: model must be one of 'kannala_brandt', 'pinhole'; got 'fisheye'
+
+    See docs/cameras.md, "create_camera".
     """
     size = _check_image_size(image_size)
     if cam_from_world is not None:

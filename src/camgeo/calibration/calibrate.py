@@ -549,40 +549,25 @@ def calibrate_camera(
     Parameters
     ----------
     points_target : list of array_like, shape (N_v, 3) each
-        Per view, the target's corners in the target frame, on its plane z = 0
-        (their unit is the unit of the poses' translations); a (V, N, 3)
-        array works where every view has N corners. What
-        :func:`~camgeo.calibration.detect_corners` gives as ``points_target``.
+        Per view, the corners in the target frame, on z = 0 (the poses'
+        length unit); or a (V, N, 3) array. As ``detect_corners`` gives them.
     pixels : list of array_like, shape (N_v, 2) each
-        The corners' pixels (integer coordinates at pixel centres, (0, 0) the
-        centre of the top-left pixel, as OpenCV's).
+        The corners' pixels ((0, 0) the centre of the top-left pixel).
     image_size : (int, int)
         ``(width, height)`` in pixels.
     model : {"pinhole", "kannala_brandt"}, optional
-        OpenCV's pinhole model with ``num_distortion`` coefficients, or its
-        fisheye (Kannala-Brandt, ``k1..k4``). The guess's model, else
-        ``"pinhole"``, by default.
+        OpenCV's pinhole or fisheye model. Default: the guess's, else pinhole.
     num_distortion : int, optional
-        Pinhole only: 0, 4, 5 (default: ``k1 k2 p1 p2 k3``, Brown-Conrady), 8
-        (rational), 12 (thin prism) or 14 (tilted sensor).
+        Pinhole only: 0, 4, 5 (default, Brown-Conrady), 8, 12 or 14.
     skew : bool, optional
         Estimate ``K[0, 1]`` too (False by default, as OpenCV).
     fix : str or collection of str
-        Parameters held at their start values: names of the model's
-        parameters (``"cx"``, ``"k3"``, ``"tau_x"``), the groups of
-        :data:`FIX_GROUPS` (``"principal_point"``, ``"focal_length"``,
-        ``"tangential"``, ``"radial"``, ``"thin_prism"``, ``"tilt"``,
-        ``"distortion"``), and ``"aspect_ratio"`` (``fx / fy`` held). Without
-        a guess the start values are: the image centre for the principal point,
-        zero for distortion coefficients and the skew, 1 for the aspect
-        ratio (the focal lengths need a guess to be fixed).
+        Parameters held at their start values: parameter names (``"cx"``),
+        groups of :data:`FIX_GROUPS`, or ``"aspect_ratio"``.
     guess : Camera or CameraModel, optional
-        The start (its model, coefficient count and skew decide the structure
-        when ``model`` and ``num_distortion`` are not given); the poses come
-        from its rays through the pixels.
+        The start; its structure is used when ``model`` is not given.
     loss : str
-        ``"linear"`` (least squares, the default), or a robust loss of
-        ``camgeo.optim`` (``"huber"``, ``"cauchy"``, ``"soft_l1"``, ...) with
+        ``"linear"`` (default) or a robust loss of ``camgeo.optim``, with
         ``loss_scale`` in pixels.
     max_iterations, function_tolerance, gradient_tolerance, parameter_tolerance
         The optimizer's stopping rules (``camgeo.optim.solve_least_squares``).
@@ -594,21 +579,16 @@ def calibrate_camera(
     Returns
     -------
     CalibrationResult
-        The camera, per-view poses ``cam_from_target``, overall and per-view
-        RMS reprojection error, per-corner residuals, standard deviations and
-        covariance of the intrinsics, ``success``/``reason`` and warnings.
-        ``success=False`` where the views do not determine the parameters
-        (too few, identical, all fronto-parallel), a view's points are
-        collinear, or the optimizer did not converge.
+        The camera, per-view poses ``cam_from_target``, RMS and per-corner
+        errors, the intrinsics' covariance, ``success``/``reason``.
+        ``success=False`` for degenerate views or no convergence.
 
     Raises
     ------
     ValueError
-        Mismatched numbers of views or of points in a view, fewer than 4
-        points in a view, NaN, points off the plane z = 0, pixels outside the
-        image of ``image_size`` (corners are found inside their image, so
-        this is a wrong ``image_size``), an unknown model, coefficient count
-        or parameter name, a fixed focal length without a guess.
+        Mismatched counts, fewer than 4 points in a view, NaN, points off
+        z = 0, pixels outside ``image_size``, an unknown model, count or name,
+        or a fixed focal length without a guess.
     TypeError
         Arguments of the wrong type.
 
@@ -621,8 +601,8 @@ def calibrate_camera(
     (True, 0.27)
     >>> np.round(result.camera.model.params[:4], 0)  # the truth: 800, 810, 639.5, 359.5
     array([800., 810., 639., 359.])
-    >>> result.cams_from_target.shape, result.cams_from_target.frames
-    ((10,), ('cam', 'target'))
+
+    See docs/calibration.md, "calibrate_camera".
     """
     points, observed = check_views(points_target, pixels, check_finite=check_finite)
     size = check_image_size(image_size)

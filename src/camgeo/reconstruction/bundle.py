@@ -199,54 +199,39 @@ def bundle_adjust(
     Parameters
     ----------
     cameras : sequence of Camera, or a Camera batched over images
-        One per image (``observations.image_idx`` indexes them): each a
-        camera model and its extrinsics ``cam_from_world`` (OpenCV axes).
+        One per image (``observations.image_idx``), with ``cam_from_world``.
     points_world : array_like, shape (P, 3)
-        The start of the world points (``observations.point_idx`` indexes them).
+        The start of the world points (``observations.point_idx``).
     observations : Observations
         Which point is seen in which image at which pixel (camgeo's pixel convention).
     refine_intrinsics : sequence of str
-        Model parameters to refine by name (``"fx"``, ``"cx"``, ``"k1"``, ...,
-        as in ``model.param_names``), or ``"f"`` for one focal length with
-        ``fx = fy`` (as BAL and COLMAP's SIMPLE_RADIAL; the cameras must start
-        with ``fx == fy``). Empty (default): intrinsics fixed.
+        Model parameters to refine by name (``model.param_names``), or ``"f"``
+        for one focal length ``fx = fy``. Empty (default): intrinsics fixed.
     intrinsics_groups : None, "shared", "per_camera" or array_like of int, shape (N,)
-        Which cameras share refined intrinsics: by default cameras whose
-        models are identical (structure and values) share them; ``"shared"``
-        one set for all; ``"per_camera"`` one each; or a group id per camera.
-        Cameras of a group must start with the same refined values.
+        Which cameras share refined intrinsics; by default those whose models
+        are identical. A group's cameras must start with the same values.
     fixed_cameras, fixed_points : array_like of int or bool mask, optional
         Cameras whose poses, and points, that stay as given.
     gauge : {"auto", "none"}
-        ``"auto"`` removes the similarity gauge where nothing else does (see
-        the module docstring); ``result.gauge`` says what was fixed.
+        ``"auto"`` removes the similarity gauge where nothing else does.
     loss : str or Loss
-        Robust loss on the squared reprojection error of each observation
-        (``"huber"``, ``"cauchy"``, ... see :mod:`camgeo.optim.losses`).
+        Robust loss on each squared reprojection error (:mod:`camgeo.optim.losses`).
     loss_scale : float
         Its scale in pixels.
     max_iterations, function_tolerance, gradient_tolerance, parameter_tolerance
-        The stopping rules of :func:`camgeo.optim.solve_least_squares`. An
-        accepted step that lowers the cost by at most ``function_tolerance``
-        (relative) ends the solve; 1e-8 (SciPy's default) because real
-        problems can converge linearly for a long time (BAL ladybug-49:
-        with 1e-6 the solve stops 3e-6 above the minimum, with 1e-8 within 5e-8).
+        The stopping rules of :func:`camgeo.optim.solve_least_squares`
+        (``function_tolerance`` 1e-8, SciPy's default; see the docs).
     linear_solver : str or callable
-        ``"schur"`` (default; :mod:`camgeo.optim.schur`, eliminating the
-        points) or any solver ``solve_least_squares`` takes.
+        ``"schur"`` (default, eliminating the points) or any other solver.
     progress : bool, "tqdm" or callable
         Show each iteration and its cost (see ``solve_least_squares``).
     covariance : None, True or dict
-        Also compute marginal covariances: True for every camera, or
-        ``{"cameras": indices, "points": indices}``.
+        Marginal covariances: True for every camera, or ``{"cameras": ..., "points": ...}``.
     residual_variance : float or "estimate"
-        ``sigma^2`` in px^2 for the covariance; ``"estimate"`` uses
-        ``2 * final_cost / (2 M - free parameters)``.
+        ``sigma^2`` in px^2 for the covariance, or estimated from the final cost.
     config : BundleAdjustmentConfig, optional
-        What is refined, fixed and shared, built up beforehand: it holds
-        ``refine_intrinsics``, ``intrinsics_groups``, ``fixed_cameras``,
-        ``fixed_points`` and ``gauge``, and those keywords must then keep
-        their defaults. Without it, the keywords make one.
+        What is refined, fixed and shared, built up beforehand; the keywords
+        it holds must then keep their defaults.
 
     Returns
     -------
@@ -255,10 +240,8 @@ def bundle_adjust(
     Raises
     ------
     ValueError
-        If observations name cameras or points that do not exist, a value is
-        not finite, lengths mismatch, an option is invalid (naming it), or
-        ``config`` is given with one of the keywords it holds set to other
-        than its default.
+        If observations name missing cameras or points, a value is not finite,
+        lengths mismatch, an option is invalid, or ``config`` meets its keywords.
     TypeError
         If ``observations`` is not an :class:`~camgeo.observations.Observations`,
         or ``config`` is not a :class:`BundleAdjustmentConfig`.
@@ -266,9 +249,8 @@ def bundle_adjust(
     Warns
     -----
     UserWarning
-        When observations of points behind their camera at the start are
-        masked out, and when points seen fewer than twice or cameras without
-        observations are left out (all reported in the result).
+        When observations behind their camera, points seen once or cameras
+        without observations are left out (reported in the result).
 
     Examples
     --------
@@ -277,10 +259,8 @@ def bundle_adjust(
     >>> result = bundle_adjust(scene.cameras_start, scene.points_start, scene.observations)
     >>> result.success, result.final_rms_px < 0.6 < result.initial_rms_px
     (True, True)
-    >>> config = BundleAdjustmentConfig().fix_camera_poses(0).fix_points([0, 1, 2])
-    >>> bundle_adjust(scene.cameras_start, scene.points_start, scene.observations,
-    ...               config=config).gauge
-    'none'
+
+    See docs/bundle_adjustment.md, "bundle_adjust".
     """
     scene = read_scene(cameras, points_world, observations)
     config = config_from(

@@ -155,25 +155,15 @@ def triangulate_points(
     Parameters
     ----------
     cameras : sequence of Camera, or Camera of shape (num_images,)
-        One camera per image, any model (``camera.model``), its extrinsics
-        ``cam_from_world`` (OpenCV axes).
+        One camera per image, any model, with ``cam_from_world``.
     observations : Observations
         Point ``point_idx[k]`` seen in image ``image_idx[k]`` at ``pixels[k]``
         (camgeo's pixel convention). A point may be seen by any subset.
     method : {"linear", "midpoint", "optimal"}
-        ``"linear"``: the homogeneous DLT on the unprojected rays
-        (H&Z sec. 12.2, with rows ``y_k x (P_k X) = 0``), any number of views.
-        ``"midpoint"``: the point nearest to all rays (least squares of the
-        3D distances). ``"optimal"``: for points seen in exactly two views,
-        Lindstrom's niter2, the smallest pixel correction that makes the two
-        rays intersect (optimal for undistorted pinhole cameras, close to
-        optimal otherwise); points with more views, or with a ray at or
-        beyond 90 degrees from its camera's axis, fall back to ``"linear"``.
+        The DLT on the rays (H&Z sec. 12.2), the point nearest all rays, or
+        Lindstrom's niter2 for two-view points (others fall back to linear).
     refine : bool
-        Refine each point by Levenberg-Marquardt on its reprojection error
-        in pixels (through ``model.project_with_jacobians``); a step is taken
-        only where it lowers the point's error. The most accurate choice,
-        for any number of views and any model.
+        Refine each point by Levenberg-Marquardt on its reprojection error.
     max_iterations : int
         The most refinement iterations (>= 1).
     min_angle_deg : float
@@ -198,24 +188,10 @@ def triangulate_points(
         ``observations`` not an :class:`Observations`, a camera not a
         :class:`Camera`, an option of the wrong type.
     ValueError
-        Not one camera per image (``num_images``), an unknown method, an
-        option out of range. (Non-finite pixels, poses and intrinsics are
-        refused where they are built: ``Observations``, ``Pose``, the models.)
-
-    Notes
-    -----
-    Which to use: ``"linear"`` (the default) is fast and exact without
-    noise; ``"optimal"`` is as fast and, for two-view points of undistorted
-    cameras, gives the maximum-likelihood point under Gaussian pixel noise;
-    ``refine=True`` gives it for any number of views and any lens, at the
-    cost of a few projections per iteration. ``"midpoint"`` minimizes 3D
-    distances, which overweights the far camera: prefer it only as a cheap
-    initial guess. Degenerate geometry is a status, not an error: fewer than
-    two usable views, parallel rays, zero baseline.
+        Not one camera per image, an unknown method, an option out of range.
 
     Examples
     --------
-    >>> import numpy as np
     >>> from camgeo import Camera, create_camera
     >>> from camgeo.lie import Pose
     >>> from camgeo.observations import Observations
@@ -227,8 +203,8 @@ def triangulate_points(
     >>> result = triangulate_points(cameras, obs)
     >>> np.round(result.points_world, 9) + 0.0, result.valid
     (array([[0.5, 0.2, 4. ]]), array([ True]))
-    >>> result
-    TriangulationResult(success, method='linear', refined=False, valid=1/1, median error=... px)
+
+    See docs/triangulation.md, "triangulate_points".
     """
     if not isinstance(observations, Observations):
         raise TypeError(f"observations must be an Observations; got {type(observations).__name__}")

@@ -144,19 +144,14 @@ def find_camera_pose(
     points_world : array_like, shape (N, 3)
         World points (any length unit: the translation comes out in it).
     pixels : array_like, shape (N, 2)
-        Their pixels in the camera's image (x right, y down; integer
-        coordinates are pixel centres, (0, 0) the centre of the top-left pixel).
+        Their pixels ``(x, y)``, (0, 0) the centre of the top-left pixel.
     camera : Camera or CameraModel
-        The intrinsics, any registered model (pinhole with distortion,
-        fisheye); a Camera's own pose is ignored.
+        The intrinsics, any registered model; a Camera's own pose is ignored.
     method : str
-        ``"auto"`` (IPPE for coplanar points, else EPnP; P3P RANSAC when that
-        fit shows outliers), ``"p3p_ransac"``, ``"epnp"``, ``"ippe"``,
-        ``"ippe_square"`` (the four corners of a square marker in OpenCV's
-        order, with ``square_length``), ``"dlt"``.
+        ``"auto"``, ``"p3p_ransac"``, ``"epnp"``, ``"ippe"``, ``"ippe_square"``
+        (with ``square_length``) or ``"dlt"``.
     threshold_px : float
-        Inlier threshold in pixels, > 0 (converted to ray space through the
-        camera's Jacobian at each pixel).
+        Inlier threshold in pixels, > 0.
     confidence : float
         In (0, 1): the RANSAC stopping confidence.
     max_iterations : int
@@ -172,20 +167,13 @@ def find_camera_pose(
     rng : numpy.random.Generator, int or None
         The randomness of RANSAC; a seed reproduces the result.
     check_finite : bool
-        Refuse NaN and infinities (in the data and the camera's parameters,
-        naming them); with False the check that names them is skipped, and a
-        NaN or infinity gives ``success=False`` with the reason.
+        Refuse NaN and infinities (default); False gives ``success=False`` instead.
 
     Returns
     -------
     CameraPoseResult
-        ``success=False`` and a ``reason`` for degenerate data: coincident or
-        collinear points, fewer than 4 distinct correspondences (duplicated
-        points: three distinct points admit up to four exact poses), every
-        point behind the camera, all correspondences outliers, inliers that
-        chance explains (``log10_nfa > 0``), a RANSAC search that stopped
-        before its confidence, points the method cannot use (coplanar for
-        DLT).
+        ``success=False`` and a ``reason`` for degenerate data (collinear
+        points, all outliers, inliers that chance explains, ...).
 
     Raises
     ------
@@ -198,7 +186,6 @@ def find_camera_pose(
 
     Examples
     --------
-    >>> import numpy as np
     >>> from camgeo import create_camera
     >>> from camgeo.testing import make_scene
     >>> scene = make_scene(0, num_points=300, num_cameras=1, noise_px=0.5, outlier_ratio=0.4)
@@ -209,8 +196,8 @@ def find_camera_pose(
     ('p3p_ransac', True)
     >>> bool(result.cam_from_world.rotation_angle_to(scene.cams_from_world[0]) < 0.01)
     True
-    >>> bool(np.all(result.inlier_mask[~scene.is_outlier]))
-    True
+
+    See docs/solvers.md, "find_camera_pose".
     """
     check_choice("method", method, tuple(METHODS))
     threshold_px = check_positive("threshold_px", threshold_px)

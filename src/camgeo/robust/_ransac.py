@@ -251,28 +251,14 @@ def ransac(
         scoring them on every point.
     lo_threshold_factor : float
         >= 1. Above 1, the local optimization starts from the points within
-        this many thresholds of the model and shrinks that threshold to the
-        threshold over its first refits (for noisy minimal models, whose
-        inliers at the threshold cover only part of the true ones).
+        this many thresholds and shrinks that to the threshold.
     lo_inner_samples : int
-        >= 0. Minimal samples of the local optimization's inner RANSAC, drawn
-        among the points within ``lo_threshold_factor`` thresholds of the
-        model (0: none). Both options apply only to hypotheses whose inliers
-        chance cannot explain (where the estimator gives the chance inlier
-        probability).
+        >= 0. Minimal samples of the local optimization's inner RANSAC (0: none).
     require_confidence : bool
-        A run that stops at ``max_iterations`` before its best model reaches
-        ``confidence`` (see ``RansacResult.confidence``) is no success: a
-        model with more inliers may exist that the search did not sample
-        (at 90 % outliers, a 5-point search of 10,000 samples finds a
-        partial or chance consensus). False reports it as a success anyway
-        (an internal check that only needs some model).
+        A run that stops at ``max_iterations`` before reaching ``confidence``
+        is no success (default); False reports it as one anyway.
     max_log10_nfa : float
-        The most ``log10_nfa`` of a success (default 0: ORSA's NFA <= 1, at
-        most one false alarm expected). Lower is stricter: the find_*
-        estimators of camgeo use -2 (NFA <= 0.01), so that a small problem
-        whose consensus one in a hundred runs on noise would reach is refused
-        rather than guessed.
+        The most ``log10_nfa`` of a success (default 0: ORSA's NFA <= 1).
     rng : numpy.random.Generator, int or None
         The randomness; a seed reproduces the run.
 
@@ -292,10 +278,7 @@ def ransac(
     TypeError
         An estimator without the protocol's members.
 
-    Notes
-    -----
-    The algorithm and the choice of early rejection are described in the
-    docs/solvers.md, "The RANSAC engine" (:mod:`camgeo.robust._ransac`).
+    See docs/solvers.md, "ransac" and "The RANSAC engine".
     """
     if not isinstance(estimator, Estimator):
         raise TypeError(

@@ -212,29 +212,22 @@ def render_scene(
     Parameters
     ----------
     camera : Camera
-        One camera (batch shape ``()``) of any model with an ``image_size``;
-        its ``cam_from_world`` places it. NumPy or torch parameters (the
-        renderer computes in float64 NumPy; it is not differentiable).
+        One camera of any model with an ``image_size``, placed by its
+        ``cam_from_world`` (computed in float64 NumPy; not differentiable).
     objects : sequence of Mesh or (Mesh, Pose) pairs
-        The meshes and their ``world_from_object`` poses (vertices in the
-        world are ``world_from_object @ vertices``); a bare Mesh, or the pose
-        None, means the identity.
+        The meshes and their ``world_from_object`` poses (None: identity).
     background : float, array_like (C,), or image (H, W) / (H, W, C)
         What pixels without a hit show: a gray level, a color or an image of
         the camera's size, floats on the scale [0, 1] or uint8 (divided by 255).
     cull_backfaces : bool
         Skip triangles whose back faces the camera (winding: ``Mesh``).
     shading : {"none", "headlight"}
-        ``"none"``: the meshes' colors as they are (what matching tests need:
-        a surface looks the same from every view). ``"headlight"``: times
-        ``0.25 + 0.75 |cos|`` of the angle between the ray and the triangle's
-        normal, a light at the camera, which shows the shape.
+        ``"none"``: the meshes' colors as they are; ``"headlight"``: a light
+        at the camera, ``0.25 + 0.75 |cos|`` of the ray-normal angle.
     rays : PixelRays, optional
         ``pixel_rays(camera)``, given to skip even the cache look-up.
     method : {"tiled", "brute_force"}
-        ``"tiled"``: the compiled tile-and-cone search. ``"brute_force"``:
-        the NumPy reference that tests every triangle against every pixel
-        (same answers; for tiny images and tests).
+        The compiled tile-and-cone search, or the NumPy reference (same answers).
 
     Returns
     -------
@@ -247,26 +240,12 @@ def render_scene(
     TypeError
         If ``camera`` is not a Camera or an object is not a Mesh (or pair).
     ValueError
-        For a batched camera or one without an image size, no objects, a pose
-        (the camera's or an object's) with NaN or infinite values, meshes
-        with different channel counts, a background of the wrong shape, or an
-        unknown ``shading`` or ``method``.
-
-    Notes
-    -----
-    Depth is exact: at each pixel the intersection of the camera model's ray
-    through the pixel centre with the nearest triangle (see the module
-    docstring for the test and why rasterizing projected triangles is wrong
-    through a lens). The nearest hit is the one with the smallest distance
-    along the ray; ties go to the earlier object, then the smaller triangle
-    index. Pixels the lens cannot unproject (``rays.valid`` False) show the
-    background. Degenerate triangles are skipped and counted; triangles whose
-    plane holds the camera centre cover no pixel and are skipped too.
+        For a batched camera or one without an image size, no objects, a
+        non-finite pose, meshes with different channel counts, a background of
+        the wrong shape, or an unknown option.
 
     Examples
     --------
-    >>> import numpy as np
-    >>> from camgeo import Pose
     >>> from camgeo.camera import create_camera
     >>> from camgeo.render import box, plane
     >>> camera = create_camera(fx=40.0, image_size=(32, 24),
@@ -277,8 +256,8 @@ def render_scene(
     Rendering(image_size=(32, 24), channels=3, covered=768, num_degenerate=0)
     >>> float(rendering.depth[12, 16]), float(rendering.depth[0, 0])  # the box's front, the wall
     (3.5, 6.0)
-    >>> int(rendering.mesh_id[12, 16]), int(rendering.mesh_id[0, 0])
-    (0, 1)
+
+    See docs/render.md, "render_scene".
     """
     check_camera(camera)
     check_choice("shading", shading, SHADINGS)

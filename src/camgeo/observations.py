@@ -116,11 +116,9 @@ class Observations:
         Where it is observed: ``(u, v)`` pixels, ``u`` right, ``v`` down,
         ``(0, 0)`` at the centre of the top-left pixel. Stored as float64.
     num_points : int, optional
-        Number of points (some may have no observation); by default
-        ``max(point_idx) + 1`` (0 when M = 0).
+        Number of points; by default ``max(point_idx) + 1`` (0 when M = 0).
     num_images : int, optional
-        Number of images (some may see nothing); by default
-        ``max(image_idx) + 1`` (0 when M = 0).
+        Number of images; by default ``max(image_idx) + 1`` (0 when M = 0).
 
     Attributes
     ----------
@@ -134,25 +132,11 @@ class Observations:
     Raises
     ------
     TypeError
-        If an index array is not of an integer dtype (floats are refused even
-        when integral, so that nothing is silently truncated; bools are
+        If an index array is not of an integer dtype (floats and bools are
         refused), ``pixels`` is not real-valued, or a count is not an int.
     ValueError
-        If the shapes are wrong, the lengths differ (``image_idx has M=9 but
-        point_idx has M=10``), an index is negative or not below
-        ``num_points`` / ``num_images``, a pixel is not finite, or a
-        (point, image) pair appears twice (a point is observed at most once
-        per image; the message names the first repeat and where it occurs).
-
-    Notes
-    -----
-    M = 0 is allowed: an empty set of observations is a valid value (e.g. of
-    an image pair with no matches); ``Observations([], [], [])`` builds one.
-    The order of the observations is kept as given and is what
-    :meth:`subset` indexes; ``==`` compares the observations as a set (with
-    the counts), so that conversions that reorder them compare equal.
-    Lookups (:meth:`for_image`, :meth:`for_point`) are built once, with
-    ``argsort`` and ``bincount``, on first use.
+        If the shapes or lengths are wrong, an index is out of range, a pixel
+        is not finite, or a (point, image) pair appears twice.
 
     Examples
     --------
@@ -161,12 +145,8 @@ class Observations:
     Observations(M=3, points=2, images=2, mean track length=1.50)
     >>> obs.track_lengths(), obs.counts_per_image()
     (array([2, 1]), array([1, 2]))
-    >>> point_idx, pixels = obs.for_image(1)
-    >>> point_idx
-    array([0, 1])
-    >>> pixels
-    array([[12., 21.],
-           [ 5.,  5.]])
+
+    See docs/reconstruction.md, "Observations".
     """
 
     point_idx: np.ndarray

@@ -158,15 +158,10 @@ def plot_cameras(
     ax : mpl_toolkits.mplot3d.Axes3D, optional
         The axes to draw into; a new figure (Agg canvas, no window) otherwise.
     point_colors : array_like, shape (P, 3), or a color, optional
-        RGB per point, integers in [0, 255] (``Reconstruction.point_colors``)
-        or floats in [0, 1], or one matplotlib color for all. None colors the
-        points by depth: their distance from the mean camera centre along the
-        mean viewing direction (viridis, near is dark; the 2nd to 98th
-        percentiles span the colormap).
+        RGB per point (integers in [0, 255] or floats in [0, 1]) or one
+        matplotlib color. None colors them by depth (viridis, near is dark).
     frustum_size : float, optional
-        Depth of the frustums in world units; by default 5 % of the scene's
-        extent (the diagonal of the box around the camera centres and the
-        1st to 99th percentiles of the points).
+        Depth of the frustums in world units; by default 5 % of the scene's extent.
     labels : bool or sequence of str, optional
         True writes each camera's index beside it, a sequence one text per
         camera; None or False writes nothing.
@@ -183,12 +178,9 @@ def plot_cameras(
     Returns
     -------
     mpl_toolkits.mplot3d.Axes3D
-        The axes; ``ax.figure`` is its figure. The frustums are one
-        ``Line3DCollection`` with ``gid`` ``"camgeo-frustums"`` (8 segments a
-        camera: 4 edges from the centre, 4 around the image; matplotlib lists
-        them in ``get_segments()`` once the figure is drawn), the points one
-        scatter with ``gid`` ``"camgeo-points"``. The three axes have equal
-        scales.
+        The axes, with equal scales. The frustums are one ``Line3DCollection``
+        (``gid="camgeo-frustums"``, 8 segments a camera), the points one
+        scatter (``gid="camgeo-points"``).
 
     Raises
     ------
@@ -208,6 +200,8 @@ def plot_cameras(
     >>> ax.figure.canvas.draw()  # matplotlib projects the 3D segments when it draws
     >>> [len(c.get_segments()) for c in ax.collections if c.get_gid() == "camgeo-frustums"]
     [16]
+
+    See docs/reconstruction.md, "plot_cameras".
     """
     # matplotlib loads on first use: it costs a few hundred ms
     from mpl_toolkits.mplot3d.art3d import Line3DCollection

@@ -7,6 +7,7 @@ namespace nb = nanobind;
 
 namespace camgeo {
 void bind_camera(nb::module_& m);
+void bind_lie(nb::module_& m);
 void bind_imaging(nb::module_& m);
 void bind_robust(nb::module_& m);
 void bind_pose(nb::module_& m);
@@ -29,6 +30,7 @@ NB_MODULE(_core, m) {
   };
   const Room rooms[] = {
       {"camera", "Camera-model kernels.", camgeo::bind_camera},
+      {"lie", "Single-item kernels of rotations and poses.", camgeo::bind_lie},
       {"imaging", "Undistortion and resampling kernels.", camgeo::bind_imaging},
       {"robust", "RANSAC sampling kernels.", camgeo::bind_robust},
       {"pose", "Absolute-pose solver kernels.", camgeo::bind_pose},

@@ -1,10 +1,11 @@
 """The one switch between camgeo's compiled kernels (``camgeo._core``, C++) and references.
 
-``core(room)`` is a room's kernels (``camgeo._core.<room>``: ``camera``, ``imaging``,
+``core(room)`` is a room's kernels (``camgeo._core.<room>``: ``camera``, ``lie``, ``imaging``,
 ``robust``, ``pose``, ``epipolar``, ``triangulation``, ``optim``, ``reconstruction``,
 ``render``). Where an array-API path exists besides the kernel (for torch, batches or
 custom models), ``fast_path(room)`` gives the kernels, or None inside
-``with references():``, which tests use to hold each kernel to that path. Kernels take
+``with references():``, which tests use to hold each kernel to that path
+(``fast.<room>`` is the same as an attribute, for the single-item fast paths). Kernels take
 C-contiguous float64 / int64 / bool NumPy arrays of the documented shapes and trust
 them: callers check arguments first. ``set_num_threads`` sets the threads of the
 kernels that split work (default: ``CAMGEO_NUM_THREADS``, else the cores this process
@@ -18,10 +19,11 @@ import contextlib
 import os
 from types import ModuleType
 
-__all__ = ["core", "fast_path", "get_num_threads", "references", "set_num_threads"]
+__all__ = ["core", "fast", "fast_path", "get_num_threads", "references", "set_num_threads"]
 
 _ROOMS = (
     "camera",
+    "lie",
     "imaging",
     "robust",
     "pose",
@@ -81,10 +83,31 @@ def fast_path(room: str) -> ModuleType | None:
     return core(room)
 
 
+class _FastRooms:
+    """``fast.<room>`` is ``fast_path(room)`` at the cost of an attribute lookup.
+
+    For the single-item fast paths (one rotation, one pose, a few points), where a
+    function call is a noticeable part of the time. The room is loaded on first use
+    and cached; ``references()`` clears the cache, and inside it every room is None.
+    """
+
+    def __getattr__(self, room: str) -> ModuleType | None:
+        if room.startswith("_"):
+            raise AttributeError(room)
+        kernels = fast_path(room)
+        if kernels is not None:
+            setattr(self, room, kernels)
+        return kernels
+
+
+fast = _FastRooms()
+
+
 @contextlib.contextmanager
 def references():
     """Inside the block, calls with a reference path take it instead of the kernels."""
     _state["references"] += 1
+    vars(fast).clear()
     try:
         yield
     finally:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_arrays, broadcast_batch
 from camgeo.lie import so3
 
@@ -174,6 +174,10 @@ class Pose:
         >>> cam_from_world.apply([[1.0, 0.0, 0.0]]).round(12)
         array([[1., 1., 0.]])
         """
+        # Finite float64 ndarrays (3,) or (3, 1): the compiled kernel (None otherwise).
+        lie = _compiled.fast.lie
+        if lie is not None and (pair := lie.from_rvec_tvec(rvec, tvec)) is not None:
+            return cls._trusted(pair[0], pair[1], _check_frames(frames))
         rvec, tvec = _squeeze_opencv_column(rvec), _squeeze_opencv_column(tvec)
         xp, (rvec, tvec), _ = as_float_arrays(
             {"rvec": (rvec, "(..., 3)"), "tvec": (tvec, "(..., 3)")}
@@ -328,6 +332,14 @@ class Pose:
                     f"frame {self._frames[1]!r} does not chain with frame {other._frames[0]!r}"
                 )
             frames = (self._frames[0], other._frames[1])
+        # Two single float64 NumPy poses: the compiled kernel (None otherwise).
+        lie = _compiled.fast.lie
+        if lie is not None:
+            pair = lie.compose(
+                self._rotation, self._translation, other._rotation, other._translation
+            )
+            if pair is not None:
+                return Pose._trusted(pair[0], pair[1], frames)
         xp = _backend.namespace(self._translation, other._translation)
         r1, t1 = self._rotation, self._translation
         r2, t2 = other._rotation, other._translation
@@ -349,9 +361,13 @@ class Pose:
 
     def inverse(self) -> Pose:
         """The inverse motion ``a_from_b``: rotation ``R^T``, translation ``-R^T t``."""
+        frames = None if self._frames is None else (self._frames[1], self._frames[0])
+        # A single float64 NumPy pose: the compiled kernel (None otherwise).
+        lie = _compiled.fast.lie
+        if lie is not None and (pair := lie.inverse(self._rotation, self._translation)) is not None:
+            return Pose._trusted(pair[0], pair[1], frames)
         xp = self._xp
         rotation_t = xp.matrix_transpose(self._rotation)
-        frames = None if self._frames is None else (self._frames[1], self._frames[0])
         return Pose._trusted(rotation_t, -_matvec(xp, rotation_t, self._translation), frames)
 
     def matrix(self):
@@ -380,6 +396,13 @@ class Pose:
         ndarray or Tensor, shape broadcast(pose.shape, points.shape[:-2]) + (N, 3)
             ``points_b = R @ points_a + t``.
         """
+        # A single float64 NumPy pose and float64 points (N, 3): the compiled kernel, which
+        # returns None for anything else (or non-finite values, with check_finite).
+        lie = _compiled.fast.lie
+        if lie is not None:
+            moved = lie.apply(self._rotation, self._translation, points, check_finite)
+            if moved is not None:
+                return moved
         xp, (rotation, translation, points), _ = as_float_arrays(
             {
                 "rotation": (self._rotation, None),

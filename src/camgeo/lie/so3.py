@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import as_float_array, as_float_arrays, check_shape
 
 __all__ = [
@@ -414,6 +414,10 @@ def exp(rotvec):
            [ 1.,  0.,  0.],
            [ 0.,  0.,  1.]])
     """
+    # One finite float64 ndarray (3,): the compiled kernel, the same formula (None otherwise).
+    lie = _compiled.fast.lie
+    if lie is not None and (matrix := lie.exp(rotvec)) is not None:
+        return matrix
     xp, rotvec = _validated("rotvec", rotvec, "(..., 3)")
     return _map(xp, _exp, rotvec, 1, (3, 3))
 
@@ -511,6 +515,11 @@ def log(matrix, *, assume_valid=False):
     >>> log(np.diag([1.0, -1.0, -1.0]))
     array([3.14159265, 0.        , 0.        ])
     """
+    # One finite float64 ndarray (3, 3) that passes the rotation check (unless assume_valid):
+    # the compiled kernel, the same formula (None otherwise, and the checks below raise).
+    lie = _compiled.fast.lie
+    if lie is not None and (rotvec := lie.log(matrix, assume_valid)) is not None:
+        return rotvec
     xp, matrix = _rotation_argument("matrix", matrix, assume_valid)
     return _map(xp, _log, matrix, 2, (3,))
 

@@ -4,9 +4,11 @@
 #include "camera/kannala_brandt.h"
 #include "camera/kannala_brandt_limits.h"
 #include "common/ndarray.h"
+#include "common/small_arrays.h"
 
-// Pinhole lens inversion (camgeo.camera.models.pinhole).
+// Pinhole lens inversion and projection (camgeo.camera.models.pinhole).
 #include "camera/pinhole_inverse.h"
+#include "camera/pinhole_project.h"
 
 namespace camgeo {
 
@@ -162,7 +164,53 @@ void bind_kannala_brandt(nb::module_& m) {
 
 }  // namespace
 
+// Camera.project of one pinhole camera: arguments as Python objects, None unless they are
+// float64 ndarrays of one camera's shapes (and finite, with check_finite), so that the
+// caller's generic path raises its errors.
+nb::object pinhole_project_single(nb::handle points, nb::handle rotation, nb::handle translation,
+                                  nb::handle params, int num_distortion, bool has_skew,
+                                  double s_max, nb::handle check) {
+  const int truth = PyObject_IsTrue(check.ptr());
+  if (truth < 0) throw nb::python_error();
+  const Py_ssize_t size = (has_skew ? 5 : 4) + num_distortion;
+  F64View p(points.ptr(), {-1, 3}), r(rotation.ptr(), {3, 3}), t(translation.ptr(), {3}),
+      k(params.ptr(), {size});
+  if (!p.ok() || !r.ok() || !t.ok() || !k.ok() || p.size(0) < 1) return nb::none();
+  if (truth && !(p.finite() && r.finite() && t.finite() && k.finite())) return nb::none();
+  double R[9], T[3], values[19];
+  for (int i = 0; i < 3; ++i) {
+    T[i] = t(i);
+    for (int j = 0; j < 3; ++j) R[3 * i + j] = r(i, j);
+  }
+  for (Py_ssize_t i = 0; i < size; ++i) values[i] = k(i);
+  const PinholeProjection lens{values, num_distortion, has_skew, s_max};
+  const Py_ssize_t n = p.size(0);
+  double* uv = nullptr;
+  bool* valid = nullptr;
+  PyObject* pixels = new_f64({n, 2}, &uv);
+  if (pixels == nullptr) throw nb::python_error();
+  nb::object pixels_obj = nb::steal(pixels);
+  PyObject* mask = new_bool({n}, &valid);
+  if (mask == nullptr) throw nb::python_error();
+  nb::object mask_obj = nb::steal(mask);
+  for (Py_ssize_t m = 0; m < n; ++m) {
+    const double X = p(m, 0), Y = p(m, 1), Z = p(m, 2);
+    double cam[3];
+    for (int i = 0; i < 3; ++i) cam[i] = R[3 * i] * X + R[3 * i + 1] * Y + R[3 * i + 2] * Z + T[i];
+    valid[m] = pinhole_project_point(lens, cam[0], cam[1], cam[2], &uv[2 * m], &uv[2 * m + 1]);
+  }
+  return nb::make_tuple(pixels_obj, mask_obj);
+}
+
 void bind_camera(nb::module_& m) {
+  m.def("pinhole_project_single", &pinhole_project_single, nb::arg("points_world").none(),
+        nb::arg("rotation").none(), nb::arg("translation").none(), nb::arg("params").none(),
+        nb::arg("num_distortion"), nb::arg("has_skew"), nb::arg("s_max"),
+        nb::arg("check_finite").none(),
+        "(pixels (N, 2), valid (N,)) of float64 world points (N, 3), N >= 1, through one "
+        "pinhole camera: cam_from_world's rotation (3, 3) and translation (3,), params (P,); "
+        "s_max the valid disc (unused without distortion). None for any other arguments "
+        "(or non-finite ones, with check_finite).");
   bind_pinhole(m);
   bind_kannala_brandt(m);
 }

@@ -150,21 +150,21 @@ nb::object apply(nb::handle r, nb::handle t, nb::handle points, nb::handle check
 }  // namespace
 
 void bind_lie(nb::module_& m) {
-  m.def("exp", &exp, nb::arg("rotvec"),
+  m.def("exp", &exp, nb::arg("rotvec").none(),
         "so3.exp of one rotation vector, a float64 ndarray (3,): a new (3, 3) array, or None "
         "for any other argument or a non-finite one.");
-  m.def("log", &log, nb::arg("matrix"), nb::arg("assume_valid"),
+  m.def("log", &log, nb::arg("matrix").none(), nb::arg("assume_valid").none(),
         "so3.log of one float64 ndarray (3, 3): a new (3,) array, or None for any other "
         "argument, a non-finite one or (unless assume_valid) one that is not a rotation.");
-  m.def("from_rvec_tvec", &from_rvec_tvec, nb::arg("rvec"), nb::arg("tvec"),
+  m.def("from_rvec_tvec", &from_rvec_tvec, nb::arg("rvec").none(), nb::arg("tvec").none(),
         "(rotation (3, 3), translation (3,)) of Pose.from_rvec_tvec for float64 ndarrays (3,) "
         "or (3, 1), or None (another argument, or a non-finite one).");
-  m.def("compose", &compose, nb::arg("r1"), nb::arg("t1"), nb::arg("r2"), nb::arg("t2"),
+  m.def("compose", &compose, nb::arg("r1").none(), nb::arg("t1").none(), nb::arg("r2").none(), nb::arg("t2").none(),
         "(r1 @ r2, r1 @ t2 + t1) of single float64 poses, or None for any other arguments.");
-  m.def("inverse", &inverse, nb::arg("rotation"), nb::arg("translation"),
+  m.def("inverse", &inverse, nb::arg("rotation").none(), nb::arg("translation").none(),
         "(R^T, -R^T t) of a single float64 pose, or None for any other arguments.");
-  m.def("apply", &apply, nb::arg("rotation"), nb::arg("translation"), nb::arg("points"),
-        nb::arg("check_finite"),
+  m.def("apply", &apply, nb::arg("rotation").none(), nb::arg("translation").none(), nb::arg("points").none(),
+        nb::arg("check_finite").none(),
         "R @ p + t of float64 points (N, 3), N >= 1, by a single float64 pose: a new (N, 3) "
         "array, or None for any other arguments (or non-finite ones, with check_finite).");
 }

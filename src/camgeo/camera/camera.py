@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._validation import (
     as_float_arrays,
     check_choice,
@@ -268,6 +268,9 @@ class Camera:
         >>> camera.project(np.array([[0.2, 0.1, 0.0]]))[0]
         array([[369.5, 264.5]])
         """
+        fast = self._project_single(points_world, check_finite)
+        if fast is not None:
+            return fast
         xp, (points, rotation, translation), _ = as_float_arrays(
             {
                 "points_world": (points_world, "(..., N, 3)"),
@@ -284,6 +287,24 @@ class Camera:
         mT = xp.matrix_transpose
         points_cam = mT(rotation @ mT(points)) + translation[..., None, :]
         return self._model.project(points_cam, check_finite=False)
+
+    def _project_single(self, points_world, check_finite):
+        """``project`` of one float64 NumPy pinhole camera in C++, or None (the generic path).
+
+        The kernel takes float64 ndarrays of one camera's shapes and finite values (with
+        ``check_finite``) and returns None for anything else, so that the generic path
+        raises its errors; it computes the same formulas.
+        """
+        model = self._model
+        if type(model) is not PinholeModel or (camera := _compiled.fast.camera) is None:
+            return None
+        lens = model._single_lens()
+        if lens is None:
+            return None
+        pose = self._cam_from_world
+        return camera.pinhole_project_single(
+            points_world, pose._rotation, pose._translation, model._params, *lens, check_finite
+        )
 
     def backproject(self, pixels: Any, *, check_finite: bool = True):
         """Rays in the world through pixels: origins, unit directions and a validity mask.

@@ -493,7 +493,7 @@ class PinholeModel(CameraModel):
 
     name = "pinhole"
 
-    __slots__ = ("_num_distortion", "_has_skew", "_limits", "_kernel_arguments")
+    __slots__ = ("_num_distortion", "_has_skew", "_limits", "_kernel_arguments", "_single")
 
     def __init__(self, params: Any, *, num_distortion: int | None = None, skew: bool = False):
         if not isinstance(skew, bool):
@@ -524,6 +524,7 @@ class PinholeModel(CameraModel):
         self._has_skew = skew
         self._limits = None
         self._kernel_arguments = None
+        self._single = None
 
     # Constructors --------------------------------------------------------------------
 
@@ -666,6 +667,20 @@ class PinholeModel(CameraModel):
         """A per-batch-element limit as an array shaped (..., 1) in the call's namespace."""
         values = getattr(self._get_limits(), name).reshape(self.shape + (1,))
         return _backend.convert(values, xp, like.dtype, getattr(like, "device", None))
+
+    def _single_lens(self):
+        """``(num_distortion, has_skew, s_max)`` of one float64 NumPy model, else None.
+
+        The arguments of the compiled single-camera projection (``Camera.project``);
+        computed once, as the limits are.
+        """
+        if self._single is None:
+            params = self._params
+            if type(params) is not np.ndarray or params.dtype != np.float64 or params.ndim != 1:
+                return None
+            s_max = float(self._get_limits().s_max[0]) if self._num_distortion else math.inf
+            self._single = (self._num_distortion, self._has_skew, s_max)
+        return self._single
 
     def _terms(self, xp, params) -> _Terms:
         return _Terms(xp, params, self._num_distortion, self._has_skew)

@@ -16,9 +16,13 @@ that the rounding of its input costs.
 
 from __future__ import annotations
 
+import gc
+import time
+
 import numpy as np
 from _harness import Row, median_time
 
+from camgeo import _compiled
 from camgeo.lie import Pose, so3
 
 
@@ -182,4 +186,166 @@ def bench_pose_apply(quick: bool) -> list[Row]:
     return rows
 
 
-BENCHMARKS = [bench_rodrigues, bench_pose_apply]
+def per_call_time(fn, *, quick: bool, calls: int = 2_000, repeat: int = 25) -> float:
+    """Seconds per call of ``fn()``: the least over ``repeat`` loops of ``calls`` calls.
+
+    For calls of about a microsecond, where one timed call is mostly the timer's own
+    cost and a shared machine's interruptions only ever add time: the minimum of many
+    loops is the stable figure. Garbage collection is paused; ``quick`` runs one short loop.
+    """
+    if quick:
+        calls, repeat = 10, 1
+    fn()
+    best = float("inf")
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            start = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            best = min(best, (time.perf_counter() - start) / calls)
+    finally:
+        if enabled:
+            gc.enable()
+    return best
+
+
+def _generic(fn):
+    """``fn`` on the array-API path (the single-item kernels switched off)."""
+
+    def call():
+        with _compiled.references():
+            return fn()
+
+    return call
+
+
+def _camera_cases(cv2, rotvec, translation):
+    """Camera.project of one point against cv2.projectPoints, for 0, 5 and 14 coefficients.
+
+    Accuracy: the pixel error (px) against the projection in extended precision.
+    """
+    from camgeo.camera import create_camera
+
+    point = np.array([[0.1, -0.2, 1.5]])
+    cases = []
+    for distortion in ((), (-0.2, 0.05, 1e-3, -2e-3, 0.01), (-0.2, 0.05, 1e-3, -2e-3, 0.01,
+                       0.02, -0.01, 5e-3, 1e-3, -1e-3, 2e-3, -2e-3, 0.01, -0.02)):  # fmt: skip
+        camera = create_camera(
+            fx=600.0,
+            image_size=(640, 480),
+            distortion=distortion,
+            cam_from_world=Pose.from_rvec_tvec(rotvec, translation),
+        )
+        K, dist = np.asarray(camera.K), np.asarray(distortion) if distortion else None
+        truth = _projection_exact(point, pose=camera.cam_from_world, K=K, distortion=distortion)
+        cases.append(
+            (
+                f"Camera.project, 1 point, {len(distortion)} coefficients",
+                lambda camera=camera: camera.project(point)[0],
+                truth,
+                [
+                    (
+                        "cv2.projectPoints",
+                        lambda K=K, dist=dist: cv2.projectPoints(
+                            point, rotvec, translation, K, dist
+                        )[0].reshape(-1, 2),
+                    )
+                ],
+            )
+        )
+    return cases
+
+
+def _projection_exact(points, *, pose, K, distortion):
+    """OpenCV's projection in extended precision (np.longdouble), (N, 2)."""
+    ld = np.longdouble
+    cam = points.astype(ld) @ pose.rotation.T.astype(ld) + pose.translation.astype(ld)
+    x, y = cam[:, 0] / cam[:, 2], cam[:, 1] / cam[:, 2]
+    k = np.zeros(14, dtype=ld)
+    k[: len(distortion)] = distortion
+    k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4, tau_x, tau_y = k
+    r2 = x * x + y * y
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) + s1 * r2 + s2 * r2 * r2
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y + s3 * r2 + s4 * r2 * r2
+    cx_, sx_ = np.cos(tau_x), np.sin(tau_x)
+    cy_, sy_ = np.cos(tau_y), np.sin(tau_y)
+    w = sy_ * xd - sx_ * cy_ * yd + cx_ * cy_
+    xd, yd = cx_ * xd / w, (-sx_ * sy_ * xd + cy_ * yd) / w
+    u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+    return np.stack([u, K[1, 1] * yd + K[1, 2]], axis=-1)
+
+
+def bench_single_items(quick: bool) -> list[Row]:
+    """One item: so3.exp/log, Pose compose/inverse/apply/from_rvec_tvec, Camera.project.
+
+    camgeo's single-item fast path (and, as the "generic path" rows, the array-API
+    path it replaces, timed inside ``_compiled.references()``, whose switch costs
+    about a microsecond) against ``cv2.Rodrigues``, SciPy ``Rotation`` and plain
+    NumPy, and ``Camera.project`` of one point against ``cv2.projectPoints``, on the
+    same float64 inputs. Per-call times are the least of many loops
+    (``per_call_time``). Accuracy: max abs error against extended precision (pixels
+    for the projections).
+    """
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    rotvecs, matrices_exact = _rodrigues_inputs(2)
+    rotvec, rotvec2 = rotvecs
+    matrix = matrices_exact[0].astype(np.float64)
+    exact_exp = matrices_exact[0]
+    pose = Pose.from_rvec_tvec(rotvec, np.array([0.1, -0.2, 2.0]))
+    other = Pose.from_rvec_tvec(rotvec2, np.array([-0.3, 0.4, 1.0]))
+    rotation, translation = pose.rotation, pose.translation
+    r2, t2 = other.rotation, other.translation
+    t = translation
+    points = np.random.default_rng(3).normal(size=(4, 3))
+    exact_apply = points.astype(np.longdouble) @ rotation.T.astype(np.longdouble) + translation
+    exact_compose = rotation.astype(np.longdouble) @ r2.astype(np.longdouble)
+    cases = [
+        ("so3.exp", lambda: so3.exp(rotvec), exact_exp, [
+            ("cv2.Rodrigues", lambda: cv2.Rodrigues(rotvec)[0]),
+            ("scipy Rotation.from_rotvec().as_matrix()",
+             lambda: Rotation.from_rotvec(rotvec).as_matrix()),
+        ]),
+        ("so3.log", lambda: so3.log(matrix), rotvec.astype(np.longdouble), [
+            ("cv2.Rodrigues", lambda: cv2.Rodrigues(matrix)[0][:, 0]),
+            ("scipy Rotation.from_matrix().as_rotvec()",
+             lambda: Rotation.from_matrix(matrix).as_rotvec()),
+        ]),
+        ("Pose.from_rvec_tvec", lambda: Pose.from_rvec_tvec(rotvec, translation).rotation,
+         exact_exp, [("cv2.Rodrigues", lambda: cv2.Rodrigues(rotvec)[0])]),
+        ("Pose @ Pose", lambda: (pose @ other).rotation, exact_compose, [
+            ("numpy R1 @ R2, R1 @ t2 + t1", lambda: (rotation @ r2, rotation @ t2 + t)[0]),
+        ]),
+        ("Pose.inverse", lambda: pose.inverse().rotation, rotation.T.astype(np.longdouble), [
+            ("numpy R.T, -(R.T @ t)", lambda: (rotation.T, -(rotation.T @ translation))[0]),
+        ]),
+        ("Pose.apply, 4 points", lambda: pose.apply(points), exact_apply, [
+            ("numpy points @ R.T + t", lambda: points @ rotation.T + translation),
+        ]),
+    ]  # fmt: skip
+    cases += _camera_cases(cv2, rotvec, translation)
+    rows = []
+    for operation, mine, truth, references in cases:
+        for label, fn in ((operation, mine), (f"{operation}, generic path", _generic(mine))):
+            camgeo_s = per_call_time(fn, quick=quick)
+            for name, reference in references:
+                rows.append(
+                    Row(
+                        operation=label,
+                        size="one item",
+                        camgeo_s=camgeo_s,
+                        reference=name,
+                        reference_s=per_call_time(reference, quick=quick),
+                        camgeo_error=_max_error(fn(), truth),
+                        reference_error=_max_error(reference(), truth),
+                        error_unit="abs",
+                    )
+                )
+    return rows
+
+
+BENCHMARKS = [bench_rodrigues, bench_pose_apply, bench_single_items]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from camgeo import _backend, _compiled
+from camgeo import _backend
 from camgeo._validation import as_float_arrays, broadcast_batch
 from camgeo.lie import so3
 
@@ -175,7 +175,7 @@ class Pose:
         array([[1., 1., 0.]])
         """
         # Finite float64 ndarrays (3,) or (3, 1): the compiled kernel (None otherwise).
-        lie = _compiled.fast.lie
+        lie = so3._fast_rooms.lie
         if lie is not None and (pair := lie.from_rvec_tvec(rvec, tvec)) is not None:
             return cls._trusted(pair[0], pair[1], _check_frames(frames))
         rvec, tvec = _squeeze_opencv_column(rvec), _squeeze_opencv_column(tvec)
@@ -333,7 +333,7 @@ class Pose:
                 )
             frames = (self._frames[0], other._frames[1])
         # Two single float64 NumPy poses: the compiled kernel (None otherwise).
-        lie = _compiled.fast.lie
+        lie = so3._fast_rooms.lie
         if lie is not None:
             pair = lie.compose(
                 self._rotation, self._translation, other._rotation, other._translation
@@ -363,7 +363,7 @@ class Pose:
         """The inverse motion ``a_from_b``: rotation ``R^T``, translation ``-R^T t``."""
         frames = None if self._frames is None else (self._frames[1], self._frames[0])
         # A single float64 NumPy pose: the compiled kernel (None otherwise).
-        lie = _compiled.fast.lie
+        lie = so3._fast_rooms.lie
         if lie is not None and (pair := lie.inverse(self._rotation, self._translation)) is not None:
             return Pose._trusted(pair[0], pair[1], frames)
         xp = self._xp
@@ -398,7 +398,7 @@ class Pose:
         """
         # A single float64 NumPy pose and float64 points (N, 3): the compiled kernel, which
         # returns None for anything else (or non-finite values, with check_finite).
-        lie = _compiled.fast.lie
+        lie = so3._fast_rooms.lie
         if lie is not None:
             moved = lie.apply(self._rotation, self._translation, points, check_finite)
             if moved is not None:

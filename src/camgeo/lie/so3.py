@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from camgeo import _backend, _compiled
+from camgeo import _backend
 from camgeo._validation import as_float_array, as_float_arrays, check_shape
 
 __all__ = [
@@ -85,6 +85,25 @@ _ATANC = (1.0, -1.0 / 3, 1.0 / 5, -1.0 / 7, 1.0 / 9)
 _TOLERANCE = {"float64": 1e-6, "float32": 1e-4}
 
 _AXES = "xyz"
+
+
+class _LazyFastRooms:
+    """``camgeo._compiled.fast``, imported on first use (``import camgeo.lie`` stays light).
+
+    The first lookup replaces this module's ``_fast_rooms`` by ``_compiled.fast`` itself,
+    so that the single-item fast paths pay one attribute lookup from then on.
+    """
+
+    def __getattr__(self, room):
+        global _fast_rooms
+        # imported here, not at the top: import camgeo.lie loads no more (tests/test_layers.py)
+        from camgeo import _compiled
+
+        _fast_rooms = _compiled.fast
+        return getattr(_fast_rooms, room)
+
+
+_fast_rooms = _LazyFastRooms()
 
 
 def _poly(u, coeffs):
@@ -415,7 +434,7 @@ def exp(rotvec):
            [ 0.,  0.,  1.]])
     """
     # One finite float64 ndarray (3,): the compiled kernel, the same formula (None otherwise).
-    lie = _compiled.fast.lie
+    lie = _fast_rooms.lie
     if lie is not None and (matrix := lie.exp(rotvec)) is not None:
         return matrix
     xp, rotvec = _validated("rotvec", rotvec, "(..., 3)")
@@ -517,7 +536,7 @@ def log(matrix, *, assume_valid=False):
     """
     # One finite float64 ndarray (3, 3) that passes the rotation check (unless assume_valid):
     # the compiled kernel, the same formula (None otherwise, and the checks below raise).
-    lie = _compiled.fast.lie
+    lie = _fast_rooms.lie
     if lie is not None and (rotvec := lie.log(matrix, assume_valid)) is not None:
         return rotvec
     xp, matrix = _rotation_argument("matrix", matrix, assume_valid)

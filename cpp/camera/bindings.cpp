@@ -175,7 +175,8 @@ nb::object pinhole_project_single(nb::handle points, nb::handle rotation, nb::ha
   const Py_ssize_t size = (has_skew ? 5 : 4) + num_distortion;
   F64View p(points.ptr(), {-1, 3}), r(rotation.ptr(), {3, 3}), t(translation.ptr(), {3}),
       k(params.ptr(), {size});
-  if (!p.ok() || !r.ok() || !t.ok() || !k.ok() || p.size(0) < 1) return nb::none();
+  if (!p.ok() || !r.ok() || !t.ok() || !k.ok() || p.size(0) < 1 || p.size(0) > kFewPoints)
+    return nb::none();
   if (truth && !(p.finite() && r.finite() && t.finite() && k.finite())) return nb::none();
   double R[9], T[3], values[19];
   for (int i = 0; i < 3; ++i) {
@@ -196,7 +197,8 @@ nb::object pinhole_project_single(nb::handle points, nb::handle rotation, nb::ha
   for (Py_ssize_t m = 0; m < n; ++m) {
     const double X = p(m, 0), Y = p(m, 1), Z = p(m, 2);
     double cam[3];
-    for (int i = 0; i < 3; ++i) cam[i] = R[3 * i] * X + R[3 * i + 1] * Y + R[3 * i + 2] * Z + T[i];
+    for (int i = 0; i < 3; ++i)
+      cam[i] = 0.0 + R[3 * i] * X + R[3 * i + 1] * Y + R[3 * i + 2] * Z + T[i];
     valid[m] = pinhole_project_point(lens, cam[0], cam[1], cam[2], &uv[2 * m], &uv[2 * m + 1]);
   }
   return nb::make_tuple(pixels_obj, mask_obj);
@@ -207,7 +209,7 @@ void bind_camera(nb::module_& m) {
         nb::arg("rotation").none(), nb::arg("translation").none(), nb::arg("params").none(),
         nb::arg("num_distortion"), nb::arg("has_skew"), nb::arg("s_max"),
         nb::arg("check_finite").none(),
-        "(pixels (N, 2), valid (N,)) of float64 world points (N, 3), N >= 1, through one "
+        "(pixels (N, 2), valid (N,)) of float64 world points (N, 3), 1 <= N <= 16, through one "
         "pinhole camera: cam_from_world's rotation (3, 3) and translation (3,), params (P,); "
         "s_max the valid disc (unused without distortion). None for any other arguments "
         "(or non-finite ones, with check_finite).");

@@ -13,6 +13,10 @@
 
 namespace camgeo {
 
+// The most points a single-item fast path takes (Pose.apply, Camera.project); more take the
+// generic path, whose vectorized product is as fast there and gives the same bits as before.
+constexpr Py_ssize_t kFewPoints = 16;
+
 // numpy.ndarray and numpy.empty, imported once (never released: they live as long as NumPy).
 PyObject* numpy_attribute(const char* name);
 

@@ -100,6 +100,7 @@ bool read_pose(nb::handle rotation, nb::handle translation, double R[9], double 
   return true;
 }
 
+// Products start from 0.0 as NumPy's matmul does, so that a zero comes out +0 as there.
 nb::object compose(nb::handle r1, nb::handle t1, nb::handle r2, nb::handle t2) {
   double A[9], a[3], B[9], b[3];
   bool finite = false;
@@ -109,8 +110,8 @@ nb::object compose(nb::handle r1, nb::handle t1, nb::handle r2, nb::handle t2) {
   nb::object translation = steal(new_f64({3}, &T));
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j)
-      R[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
-    T[i] = A[3 * i] * b[0] + A[3 * i + 1] * b[1] + A[3 * i + 2] * b[2] + a[i];
+      R[3 * i + j] = 0.0 + A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+    T[i] = 0.0 + A[3 * i] * b[0] + A[3 * i + 1] * b[1] + A[3 * i + 2] * b[2] + a[i];
   }
   return nb::make_tuple(rotation, translation);
 }
@@ -124,7 +125,7 @@ nb::object inverse(nb::handle r, nb::handle t) {
   nb::object translation = steal(new_f64({3}, &T));
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j) R[3 * i + j] = A[3 * j + i];
-    T[i] = -(A[i] * a[0] + A[3 + i] * a[1] + A[6 + i] * a[2]);
+    T[i] = -(0.0 + A[i] * a[0] + A[3 + i] * a[1] + A[6 + i] * a[2]);
   }
   return nb::make_tuple(rotation, translation);
 }
@@ -135,14 +136,14 @@ nb::object apply(nb::handle r, nb::handle t, nb::handle points, nb::handle check
   bool finite = false;
   if (!read_pose(r, t, A, a, &finite) || (check_finite && !finite)) return nb::none();
   F64View p(points.ptr(), {-1, 3});
-  if (!p.ok() || p.size(0) < 1 || (check_finite && !p.finite())) return nb::none();
+  if (!p.ok() || p.size(0) < 1 || p.size(0) > kFewPoints || (check_finite && !p.finite())) return nb::none();
   const Py_ssize_t n = p.size(0);
   double* out = nullptr;
   nb::object result = steal(new_f64({n, 3}, &out));
   for (Py_ssize_t k = 0; k < n; ++k) {
     const double x = p(k, 0), y = p(k, 1), z = p(k, 2);
     for (int i = 0; i < 3; ++i)
-      out[3 * k + i] = A[3 * i] * x + A[3 * i + 1] * y + A[3 * i + 2] * z + a[i];
+      out[3 * k + i] = 0.0 + A[3 * i] * x + A[3 * i + 1] * y + A[3 * i + 2] * z + a[i];
   }
   return result;
 }
@@ -165,7 +166,7 @@ void bind_lie(nb::module_& m) {
         "(R^T, -R^T t) of a single float64 pose, or None for any other arguments.");
   m.def("apply", &apply, nb::arg("rotation").none(), nb::arg("translation").none(), nb::arg("points").none(),
         nb::arg("check_finite").none(),
-        "R @ p + t of float64 points (N, 3), N >= 1, by a single float64 pose: a new (N, 3) "
+        "R @ p + t of float64 points (N, 3), 1 <= N <= 16, by a single float64 pose: a new (N, 3) "
         "array, or None for any other arguments (or non-finite ones, with check_finite).");
 }
 

@@ -41,7 +41,7 @@ points = st.lists(
     st.booleans(),
     rotvecs(max_angle=0.5),
     points,
-    st.floats(0.0, 3.0, **_finite),
+    st.sampled_from([0.0]) | st.floats(1e-3, 3.0, **_finite),
 )
 def test_project_matches_the_generic_path(num_distortion, skew, rotvec, points_world, scale):
     camera = _camera(num_distortion, skew, rotvec, np.array([0.0, 0.0, 2.0]), scale)

@@ -182,6 +182,9 @@ def test_apply_bad_input_raises_as_the_generic_path():
     nan_points = np.array([[0.0, np.nan, 1.0]])
     for points in (nan_points, np.zeros((0, 3)), np.zeros((2, 2)), np.zeros(3)):
         _same_error(pose.apply, points)
+    many = np.ones((17, 3))  # more than a few points: the generic path, the same values
+    assert lie.apply(pose.rotation, pose.translation, many, True) is None
+    np.testing.assert_array_equal(pose.apply(many), _generic(pose.apply, many))
     trusted = Pose._trusted(pose.rotation, np.array([0.0, np.nan, 0.0]), None)
     _same_error(trusted.apply, np.ones((1, 3)))
     unchecked = pose.apply(nan_points, check_finite=False)

@@ -289,7 +289,7 @@ class Camera:
         return self._model.project(points_cam, check_finite=False)
 
     def _project_single(self, points_world, check_finite):
-        """``project`` of one float64 NumPy pinhole camera in C++, or None (the generic path).
+        """``project`` of up to 16 points by one float64 pinhole camera in C++, else None.
 
         The kernel takes float64 ndarrays of one camera's shapes and finite values (with
         ``check_finite``) and returns None for anything else, so that the generic path

@@ -396,8 +396,8 @@ class Pose:
         ndarray or Tensor, shape broadcast(pose.shape, points.shape[:-2]) + (N, 3)
             ``points_b = R @ points_a + t``.
         """
-        # A single float64 NumPy pose and float64 points (N, 3): the compiled kernel, which
-        # returns None for anything else (or non-finite values, with check_finite).
+        # A single float64 NumPy pose and up to 16 float64 points (N, 3): the compiled kernel,
+        # which returns None for anything else (or non-finite values, with check_finite).
         lie = so3._fast_rooms.lie
         if lie is not None:
             moved = lie.apply(self._rotation, self._translation, points, check_finite)

@@ -61,6 +61,9 @@ EPIPOLAR_THRESHOLD_PX = 1.0
 HOMOGRAPHY_THRESHOLD_PX = 3.0
 ITERATIONS = 10_000
 CONFIDENCE = 0.9999
+#: OpenCV 5.1's USAC_ACCURATE (graph-cut local optimization) crashed the process in
+#: findEssentialMat on 100,000 pairs: above this N the variant is left out of every two-view row.
+USAC_ACCURATE_MAX_N = 10_000
 DISTORTION = np.array([-0.2, 0.05, 0.001, -0.001, 0.01])  # k1, k2, p1, p2, k3
 
 
@@ -396,6 +399,7 @@ def _essential_sides(problem):
     refs = {
         f"cv2.findEssentialMat {name} + recoverPose": opencv(getattr(cv2, name))
         for name in ("RANSAC", "USAC_DEFAULT", "USAC_ACCURATE", "USAC_MAGSAC")
+        if name != "USAC_ACCURATE" or len(p1) <= USAC_ACCURATE_MAX_N
     }
     if _has_poselib():
         import poselib
@@ -433,6 +437,7 @@ def _fundamental_sides(problem):
     refs = {
         f"cv2.findFundamentalMat {name}": opencv(getattr(cv2, name))
         for name in ("FM_RANSAC", "USAC_DEFAULT", "USAC_ACCURATE", "USAC_MAGSAC")
+        if name != "USAC_ACCURATE" or len(p1) <= USAC_ACCURATE_MAX_N
     }
     if _has_poselib():
         import poselib
@@ -471,6 +476,7 @@ def _homography_sides(problem):
     refs = {
         f"cv2.findHomography {name}": opencv(getattr(cv2, name))
         for name in ("RANSAC", "RHO", "USAC_DEFAULT", "USAC_ACCURATE", "USAC_MAGSAC")
+        if name != "USAC_ACCURATE" or len(p1) <= USAC_ACCURATE_MAX_N
     }
     if _has_poselib():
         import poselib

@@ -74,7 +74,7 @@ def test_b1_planar_scene_gives_the_right_pose_or_both_candidates():
 @pytest.mark.parametrize(("degeneracy", "most"), [("pure_rotation", 1), ("planar", 3)])
 def test_b1_degeneracy_is_found_among_many_outliers(degeneracy, most):
     """Issue 14 B1 at 80 % outliers: the homography search drew from all pairs and missed the
-    plane, and the few outliers within E's threshold outvoted it in GRIC. E was success on 17
+    plane, and the few outliers within E's threshold outvoted it in GRIC. E was success on 16
     of these 20 pure rotations and, 2-13 degrees off, on 11 of the 20 planes. Open: the
     planes where E fits a subset of the plane more tightly than the homography does."""
     wrong = []

@@ -872,7 +872,7 @@ def _log_binomial_half_tail(k: int, n: int) -> float:
 # one of least cost on the same data. _FINAL_STARTS minimal samples of the inliers (nearly all
 # all-inlier) give other starts; the _FINAL_DESCENTS of least MSAC cost are refitted to their
 # inliers (_DESCENT_ROUNDS times), and the one of least MSAC cost is kept (never worse than
-# RANSAC's). On 500 seeded problems of bench_robustness, E's wrong successes went from 17 to 6;
+# RANSAC's). On 500 seeded problems of bench_robustness, E's wrong successes went from 14 to 6;
 # 2 descents of 1 round left 10.
 _FINAL_STARTS = 10
 _FINAL_DESCENTS = 3

@@ -1,7 +1,7 @@
 """Warping a view into another camera with a depth map: inverse (sampling) and forward (splatting).
 
-Lives here: :func:`warp_inverse` (the view synthesis of self-supervised depth and
-ego-motion training) and :func:`warp_forward`, its z-buffered splatting counterpart. For
+Lives here: :func:`warp_view_inverse` (the view synthesis of self-supervised depth and
+ego-motion training) and :func:`warp_view_forward`, its z-buffered splatting counterpart. For
 every destination pixel ``p_dst`` with depth ``d``, the inverse warp unprojects
 ``p_dst`` through ``camera_dst``, scales the ray to ``d``, moves it by ``src_from_dst`` and
 samples ``image_src`` where ``camera_src`` projects it. Sampling is ``sampling.py``, the

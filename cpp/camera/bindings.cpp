@@ -1,5 +1,7 @@
 // Bindings of the camera room (camgeo._core.camera).
 #include <algorithm>
+#include <cmath>
+#include <vector>
 
 #include "camera/kannala_brandt.h"
 #include "camera/kannala_brandt_limits.h"
@@ -204,6 +206,132 @@ nb::object pinhole_project_single(nb::handle points, nb::handle rotation, nb::ha
   return nb::make_tuple(pixels_obj, mask_obj);
 }
 
+// Camera.backproject and PinholeModel.unproject of up to kFewPoints pixels through one
+// float64 pinhole model: the lens arguments copied once (pinhole._lens_arguments), then
+// one call per use. With distortion the rays are pinhole_unproject's, the kernel of the
+// generic path; without, the generic path's formulas in its order of operations. The
+// calls return None for any other arguments (or non-finite ones, with check_finite), so
+// that the caller's generic path raises its errors.
+class PinholeInverseFew {
+ public:
+  // intrinsics (5,) = (fx, fy, cx, cy, skew); lens None (no distortion) or the tuple
+  // (k, tilt, flags, limits, table, slope, fallback) of pinhole_unproject's arguments.
+  PinholeInverseFew(CF64 intrinsics, bool has_skew, nb::handle lens)
+      : intrinsics_(intrinsics.data(), intrinsics.data() + 5), has_skew_(has_skew) {
+    if (lens.is_none()) return;
+    distorted_ = true;
+    const auto copy = [](nb::handle item) {
+      const CF64 array = nb::cast<CF64>(item);
+      return std::vector<double>(array.data(), array.data() + array.size());
+    };
+    k_ = copy(lens[0]);
+    tilt_ = copy(lens[1]);
+    const CBool flags = nb::cast<CBool>(lens[2]);
+    const CI64 fallback = nb::cast<CI64>(lens[6]);
+    const std::vector<double> limits = copy(lens[3]);
+    table_ = copy(lens[4]);
+    slope_ = copy(lens[5]);
+    lens_.k = k_.data();
+    lens_.tilt = tilt_.data();
+    lens_.has_tilt = flags.data()[0];
+    lens_.radial_only = flags.data()[1];
+    lens_.s_max = limits[0];
+    lens_.q_max = limits[1];
+    lens_.q_scale = limits[2];
+    lens_.tol = limits[3];
+    lens_.table = table_.data();
+    lens_.slope = slope_.data();
+    lens_.table_size = static_cast<std::int64_t>(table_.size());
+    lens_.bracket_steps = fallback.data()[0];
+    lens_.damped_steps = fallback.data()[1];
+    lens_.backtracks = fallback.data()[2];
+  }
+
+  // (rays (N, 3), valid (N,)) of pixels (N, 2), 1 <= N <= kFewPoints, or None.
+  nb::object unproject(nb::handle pixels, nb::handle check) const {
+    const int truth = PyObject_IsTrue(check.ptr());
+    if (truth < 0) throw nb::python_error();
+    F64View p(pixels.ptr(), {-1, 2});
+    if (!p.ok() || p.size(0) < 1 || p.size(0) > kFewPoints || (truth && !p.finite()))
+      return nb::none();
+    const Py_ssize_t n = p.size(0);
+    double* rays = nullptr;
+    bool* valid = nullptr;
+    nb::object rays_obj = steal_checked(new_f64({n, 3}, &rays));
+    nb::object valid_obj = steal_checked(new_bool({n}, &valid));
+    rays_of(p, rays, valid);
+    return nb::make_tuple(rays_obj, valid_obj);
+  }
+
+  // (origins (N, 3), directions (N, 3), valid (N,)) in the world of pixels (N, 2),
+  // 1 <= N <= kFewPoints, through cam_from_world's rotation (3, 3) and translation (3,).
+  nb::object backproject(nb::handle pixels, nb::handle rotation, nb::handle translation,
+                         nb::handle check) const {
+    const int truth = PyObject_IsTrue(check.ptr());
+    if (truth < 0) throw nb::python_error();
+    F64View p(pixels.ptr(), {-1, 2}), r(rotation.ptr(), {3, 3}), t(translation.ptr(), {3});
+    if (!p.ok() || !r.ok() || !t.ok() || p.size(0) < 1 || p.size(0) > kFewPoints)
+      return nb::none();
+    if (truth && !(p.finite() && r.finite() && t.finite())) return nb::none();
+    const Py_ssize_t n = p.size(0);
+    double rays[3 * kFewPoints];
+    double *origins = nullptr, *directions = nullptr;
+    bool* valid = nullptr;
+    nb::object origins_obj = steal_checked(new_f64({n, 3}, &origins));
+    nb::object directions_obj = steal_checked(new_f64({n, 3}, &directions));
+    nb::object valid_obj = steal_checked(new_bool({n}, &valid));
+    rays_of(p, rays, valid);
+    double R[9], center[3];
+    for (int i = 0; i < 9; ++i) R[i] = r(i / 3, i % 3);
+    // world_from_cam: directions R^T ray, the centre -R^T t.
+    for (int j = 0; j < 3; ++j)
+      center[j] = 0.0 + -(t(0) * R[j] + t(1) * R[3 + j] + t(2) * R[6 + j]);
+    for (Py_ssize_t m = 0; m < n; ++m) {
+      const double* ray = rays + 3 * m;
+      for (int j = 0; j < 3; ++j) {
+        directions[3 * m + j] = R[j] * ray[0] + R[3 + j] * ray[1] + R[6 + j] * ray[2];
+        origins[3 * m + j] = center[j];
+      }
+    }
+    return nb::make_tuple(origins_obj, directions_obj, valid_obj);
+  }
+
+ private:
+  static nb::object steal_checked(PyObject* array) {
+    if (array == nullptr) throw nb::python_error();
+    return nb::steal(array);
+  }
+
+  void rays_of(const F64View& p, double* rays, bool* valid) const {
+    const Py_ssize_t n = p.size(0);
+    double uv[2 * kFewPoints];
+    for (Py_ssize_t m = 0; m < n; ++m) {
+      uv[2 * m] = p(m, 0);
+      uv[2 * m + 1] = p(m, 1);
+    }
+    if (distorted_) {
+      pinhole_unproject(lens_, intrinsics_.data(), uv, static_cast<std::int64_t>(n), rays, valid);
+      return;
+    }
+    const double fx = intrinsics_[0], fy = intrinsics_[1], cx = intrinsics_[2],
+                 cy = intrinsics_[3], skew = intrinsics_[4];
+    for (Py_ssize_t m = 0; m < n; ++m) {  // pinhole.py's _unproject block, lens-free
+      const double y = (uv[2 * m + 1] - cy) / fy;
+      const double x = has_skew_ ? (uv[2 * m] - cx - skew * y) / fx : (uv[2 * m] - cx) / fx;
+      const double inv_norm = 1 / std::sqrt(x * x + y * y + 1);
+      rays[3 * m] = x * inv_norm;
+      rays[3 * m + 1] = y * inv_norm;
+      rays[3 * m + 2] = inv_norm;
+      valid[m] = true;
+    }
+  }
+
+  std::vector<double> intrinsics_, k_, tilt_, table_, slope_;
+  bool has_skew_;
+  bool distorted_ = false;
+  PinholeLens lens_{};
+};
+
 void bind_camera(nb::module_& m) {
   m.def("pinhole_project_single", &pinhole_project_single, nb::arg("points_world").none(),
         nb::arg("rotation").none(), nb::arg("translation").none(), nb::arg("params").none(),
@@ -213,6 +341,22 @@ void bind_camera(nb::module_& m) {
         "pinhole camera: cam_from_world's rotation (3, 3) and translation (3,), params (P,); "
         "s_max the valid disc (unused without distortion). None for any other arguments "
         "(or non-finite ones, with check_finite).");
+  nb::class_<PinholeInverseFew>(
+      m, "PinholeInverseFew",
+      "Camera.backproject and PinholeModel.unproject of 1 to 16 float64 pixels (N, 2) "
+      "through one pinhole model. PinholeInverseFew(intrinsics (5,), has_skew, lens): lens "
+      "None without distortion, else the tuple (k, tilt, flags, limits, table, slope, "
+      "fallback) of pinhole_unproject's arguments. The methods return None for any other "
+      "arguments (or non-finite ones, with check_finite).")
+      .def(nb::init<CF64, bool, nb::handle>(), nb::arg("intrinsics"), nb::arg("has_skew"),
+           nb::arg("lens").none())
+      .def("unproject", &PinholeInverseFew::unproject, nb::arg("pixels").none(),
+           nb::arg("check_finite").none(), "(rays_cam (N, 3), valid (N,)), or None.")
+      .def("backproject", &PinholeInverseFew::backproject, nb::arg("pixels").none(),
+           nb::arg("rotation").none(), nb::arg("translation").none(),
+           nb::arg("check_finite").none(),
+           "(origins_world (N, 3), directions_world (N, 3), valid (N,)) through "
+           "cam_from_world's rotation (3, 3) and translation (3,), or None.");
   bind_pinhole(m);
   bind_kannala_brandt(m);
 }

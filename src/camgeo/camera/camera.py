@@ -338,6 +338,9 @@ class Camera:
         >>> origins, directions, valid
         (array([[0., 0., 0.]]), array([[0., 0., 1.]]), array([ True]))
         """
+        fast = self._backproject_single(pixels, check_finite)
+        if fast is not None:
+            return fast
         xp, (pixels, rotation, translation), _ = as_float_arrays(
             {
                 "pixels": (pixels, "(..., N, 2)"),
@@ -359,6 +362,21 @@ class Camera:
         center = -(translation[..., None, :] @ rotation)
         origins_world = xp.zeros_like(directions_world) + center
         return origins_world, directions_world, valid
+
+    def _backproject_single(self, pixels, check_finite):
+        """``backproject`` of up to 16 pixels by one float64 pinhole camera in C++, else None.
+
+        As ``_project_single``: None for anything else, so that the generic path raises its
+        errors; the rays are the generic path's kernel's.
+        """
+        model = self._model
+        if type(model) is not PinholeModel:
+            return None
+        inverse = model._single_inverse()
+        if inverse is None:
+            return None
+        pose = self._cam_from_world
+        return inverse.backproject(pixels, pose._rotation, pose._translation, check_finite)
 
     def in_image(self, pixels: Any):
         """Whether pixels lie inside the image, shape (..., N) bool.

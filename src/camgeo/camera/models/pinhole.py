@@ -493,7 +493,14 @@ class PinholeModel(CameraModel):
 
     name = "pinhole"
 
-    __slots__ = ("_num_distortion", "_has_skew", "_limits", "_kernel_arguments", "_single")
+    __slots__ = (
+        "_num_distortion",
+        "_has_skew",
+        "_limits",
+        "_kernel_arguments",
+        "_single",
+        "_inverse",
+    )
 
     def __init__(self, params: Any, *, num_distortion: int | None = None, skew: bool = False):
         if not isinstance(skew, bool):
@@ -525,6 +532,7 @@ class PinholeModel(CameraModel):
         self._limits = None
         self._kernel_arguments = None
         self._single = None
+        self._inverse = None
 
     # Constructors --------------------------------------------------------------------
 
@@ -681,6 +689,39 @@ class PinholeModel(CameraModel):
             s_max = float(self._get_limits().s_max[0]) if self._num_distortion else math.inf
             self._single = (self._num_distortion, self._has_skew, s_max)
         return self._single
+
+    def _single_inverse(self):
+        """The compiled inversion of up to 16 pixels by one finite float64 model, else None.
+
+        A ``camgeo._core.camera.PinholeInverseFew`` holding the kernel's lens arguments
+        (``Camera.backproject``, ``unproject``); built once, as the limits are.
+        """
+        camera = _compiled.fast.camera
+        if camera is None:
+            return None
+        if self._inverse is None:
+            params = self._params
+            if (
+                type(params) is not np.ndarray
+                or params.dtype != np.float64
+                or params.ndim != 1
+                or not np.isfinite(params).all()
+            ):
+                return None
+            head = 5 if self._has_skew else 4
+            intrinsics = np.zeros(5)
+            intrinsics[:head] = params[:head]
+            lens = self._lens_arguments()[1:] if self._num_distortion else None
+            self._inverse = camera.PinholeInverseFew(intrinsics, self._has_skew, lens)
+        return self._inverse
+
+    def unproject(self, pixels: Any, *, check_finite: bool = True):
+        inverse = self._single_inverse()
+        if inverse is not None:
+            result = inverse.unproject(pixels, check_finite)
+            if result is not None:
+                return result
+        return super().unproject(pixels, check_finite=check_finite)
 
     def _terms(self, xp, params) -> _Terms:
         return _Terms(xp, params, self._num_distortion, self._has_skew)
@@ -897,16 +938,7 @@ class PinholeModel(CameraModel):
 
     def _invert_compiled(self, values, *, rays: bool):
         kernels = _compiled.core("camera")
-        if self._kernel_arguments is None:
-            self._kernel_arguments = _lens_arguments(
-                np.asarray(self._params, dtype=np.float64),
-                self._num_distortion,
-                self._has_skew,
-                self._get_limits().tables(),
-                _TOL_EPS * np.finfo(np.float64).eps,
-                (_BRACKET_STEPS, _DAMPED_STEPS, _BACKTRACKS),
-            )
-        arguments = self._kernel_arguments
+        arguments = self._lens_arguments()
         flat = np.ascontiguousarray(values.reshape(-1, 2))
         valid = np.empty(flat.shape[0], dtype=bool)
         if rays:
@@ -916,6 +948,19 @@ class PinholeModel(CameraModel):
             out = np.empty((flat.shape[0], 2))
             kernels.pinhole_undistort(flat, *arguments[1:], out, valid)
         return out.reshape(values.shape[:-1] + out.shape[-1:]), valid.reshape(values.shape[:-1])
+
+    def _lens_arguments(self):
+        """The compiled kernels' lens arguments of this unbatched model, built once."""
+        if self._kernel_arguments is None:
+            self._kernel_arguments = _lens_arguments(
+                np.asarray(self._params, dtype=np.float64),
+                self._num_distortion,
+                self._has_skew,
+                self._get_limits().tables(),
+                _TOL_EPS * np.finfo(np.float64).eps,
+                (_BRACKET_STEPS, _DAMPED_STEPS, _BACKTRACKS),
+            )
+        return self._kernel_arguments
 
     def _solver_context(self, xp, params):
         """What the solver needs besides the terms: detached terms, limits, the table."""

@@ -16,18 +16,14 @@ from camgeo import _compiled
 from camgeo.camera import PinholeModel
 from camgeo.camera.camera import Camera
 from camgeo.lie.se3 import Pose
+from camgeo.testing.cameras import example_pinhole_lens
 from camgeo.testing.strategies import rotvecs
 
 _finite = {"allow_nan": False, "allow_infinity": False}
-_COEFFICIENTS = np.array(
-    [-0.3, 0.12, 1e-3, -2e-3, -0.02, 0.05, 0.01, -0.004, 1e-3, -2e-4, 5e-4, 1e-4, 0.02, -0.03]
-)
 
 
 def _camera(num_distortion, skew, rotvec, translation, scale=1.0):
-    head = [500.0, 480.0, 320.0, 240.0] + ([1.5] if skew else [])
-    params = np.array(head + list(scale * _COEFFICIENTS[:num_distortion]))
-    model = PinholeModel(params, num_distortion=num_distortion, skew=skew)
+    model, _ = example_pinhole_lens(num_distortion, skew=skew, scale=scale)
     return Camera(model, Pose.from_rvec_tvec(rotvec, translation))
 
 

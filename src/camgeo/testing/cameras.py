@@ -10,6 +10,7 @@ coordinates, the image spans ``[-0.5, width - 0.5] x [-0.5, height - 0.5]``).
   k1..k6) on which OpenCV's default ``cv2.undistortPoints`` is tens of pixels
   wrong, invertible over the whole image.
 - :func:`folding_lens`: a radial lens whose map folds inside its image.
+- :func:`example_pinhole_lens`: a fixed moderate lens at any OpenCV coefficient count.
 """
 
 from __future__ import annotations
@@ -20,7 +21,32 @@ from camgeo._validation import as_rng
 from camgeo.camera.models.kannala_brandt import KannalaBrandtModel
 from camgeo.camera.models.pinhole import DISTORTION_COUNTS, PinholeModel
 
-__all__ = ["random_pinhole_model", "strong_rational_lens", "folding_lens", "image_grid"]
+__all__ = [
+    "random_pinhole_model",
+    "strong_rational_lens",
+    "folding_lens",
+    "example_pinhole_lens",
+    "image_grid",
+]
+
+#: Moderate OpenCV coefficients in OpenCV's order: the first ``num_distortion`` of them
+#: make :func:`example_pinhole_lens`.
+EXAMPLE_COEFFICIENTS = (
+    -0.3,  # k1
+    0.12,  # k2
+    1e-3,  # p1
+    -2e-3,  # p2
+    -0.02,  # k3
+    0.05,  # k4
+    0.01,  # k5
+    -0.004,  # k6
+    1e-3,  # s1
+    -2e-4,  # s2
+    5e-4,  # s3
+    1e-4,  # s4
+    0.02,  # tau_x
+    -0.03,  # tau_y
+)
 
 
 def image_grid(image_size, step: float = 1.0, *, margin: float = 0.0) -> np.ndarray:
@@ -129,6 +155,46 @@ def _first_covering(draw, border: np.ndarray, what: str):
         if valid.all():
             return model
     raise RuntimeError(f"no {what} in 1000 draws")  # pragma: no cover
+
+
+def example_pinhole_lens(
+    num_distortion: int = 5, *, skew: bool = False, scale: float = 1.0
+) -> tuple[PinholeModel, tuple[int, int]]:
+    """A fixed pinhole lens, 640 x 480: fx 500, fy 480, cx 320, cy 240 px.
+
+    Parameters
+    ----------
+    num_distortion : int
+        One of OpenCV's coefficient counts (0, 4, 5, 8, 12, 14): the first
+        ``num_distortion`` of :data:`EXAMPLE_COEFFICIENTS`.
+    skew : bool
+        A skew of 1.5 px when True.
+    scale : float
+        A factor on every coefficient (3 makes a lens that folds near the corners).
+
+    Returns
+    -------
+    (PinholeModel, (int, int))
+
+    Raises
+    ------
+    ValueError
+        ``num_distortion`` not one of OpenCV's counts.
+
+    Examples
+    --------
+    >>> model, size = example_pinhole_lens(8, skew=True)
+    >>> model.num_distortion, size
+    (8, (640, 480))
+    """
+    if num_distortion not in DISTORTION_COUNTS:
+        raise ValueError(
+            f"num_distortion must be one of {sorted(DISTORTION_COUNTS)}; got {num_distortion!r}"
+        )
+    head = [500.0, 480.0, 320.0, 240.0] + ([1.5] if skew else [])
+    coefficients = [scale * c for c in EXAMPLE_COEFFICIENTS[:num_distortion]]
+    model = PinholeModel(np.array(head + coefficients), num_distortion=num_distortion, skew=skew)
+    return model, (640, 480)
 
 
 def strong_rational_lens() -> tuple[PinholeModel, tuple[int, int]]:

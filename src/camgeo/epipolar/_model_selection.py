@@ -24,6 +24,7 @@ __all__ = [
     "noise_sigma_sq",
     "homography_sampson_sq",
     "fit_homography",
+    "lower_homography",
     "fit_rotation",
     "off_model_evidence",
     "select_model",
@@ -137,6 +138,25 @@ def fit_homography(p1, p2, threshold_px, rng, seed=None):
             break
         h = refit
     return h
+
+
+def lower_homography(errors_general_sq, p1, p2, threshold_px, rng):
+    """The homography that E or F is compared with, and what the comparison is on.
+
+    ``errors_general_sq`` (n,): squared Sampson distances of the pairs (n, 2) ``p1``, ``p2``
+    to the general model. The homography search is seeded by the pairs within ``SUPPORT``
+    thresholds of it (:func:`fit_homography`). Returns None without a homography, else
+    ``(h, errors_h (n,), close (n,) bool: near either model, sigma_sq)``, the noise variance
+    estimated from the general model's near residuals (:func:`noise_sigma_sq`).
+    """
+    bound_sq = (SUPPORT * threshold_px) ** 2
+    near = errors_general_sq < bound_sq
+    h = fit_homography(p1, p2, threshold_px, rng, seed=np.flatnonzero(near))
+    if h is None:
+        return None
+    errors_h = homography_sampson_sq(h, p1, p2)
+    sigma_sq = noise_sigma_sq(errors_general_sq[near], bound_sq)
+    return h, errors_h, near | (errors_h < bound_sq), sigma_sq
 
 
 def fit_rotation(rays1, rays2, t_angle):

@@ -361,16 +361,11 @@ def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng, p0, num_tests):
     the plane, which the homography explains whole. Both models are compared on the pairs
     near either (:func:`~camgeo.epipolar._model_selection.select_model`).
     """
-    bound_sq = (selection.SUPPORT * threshold_px) ** 2
-    h = selection.fit_homography(
-        p1, p2, threshold_px, rng, seed=np.flatnonzero(errors_f < bound_sq)
-    )
-    if h is None:
+    lower = selection.lower_homography(errors_f, p1, p2, threshold_px, rng)
+    if lower is None:
         return None
-    errors_h = selection.homography_sampson_sq(h, p1, p2)
-    close = (errors_f < bound_sq) | (errors_h < bound_sq)
+    _, errors_h, close, sigma_sq = lower
     near = np.flatnonzero(close)
-    sigma_sq = selection.noise_sigma_sq(errors_f[errors_f < bound_sq], bound_sq)
     winner, grics = selection.select_model(
         errors_f, (3, 7), {"planar": (errors_h, 2, 8)}, close, threshold_px, sigma_sq, p0, num_tests
     )
@@ -716,13 +711,10 @@ def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
         return None
     q1, q2 = _pseudo_pixels(rays1[front], focal), _pseudo_pixels(rays2[front], focal)
     errors_e = errors_e[front]
-    h = selection.fit_homography(
-        q1, q2, threshold_px, rng, seed=np.flatnonzero(errors_e < bound_sq)
-    )
-    if h is None:
+    lower = selection.lower_homography(errors_e, q1, q2, threshold_px, rng)
+    if lower is None:
         return None
-    errors_h = selection.homography_sampson_sq(h, q1, q2)
-    close = (errors_e < bound_sq) | (errors_h < bound_sq)
+    h, errors_h, close, sigma_sq = lower
     if np.count_nonzero(close) < 8:
         return None
     near_h = errors_h < bound_sq
@@ -731,7 +723,6 @@ def _essential_selection(estimator, essential, threshold_px, rng, num_tests):
     )
     k, k_inv = np.diag([focal, focal, 1.0]), np.diag([1.0 / focal, 1.0 / focal, 1.0])
     errors_r = selection.homography_sampson_sq(k @ rotation @ k_inv, q1, q2)
-    sigma_sq = selection.noise_sigma_sq(errors_e[errors_e < bound_sq], bound_sq)
     lower = {"pure rotation": (errors_r, 2, 3), "planar": (errors_h, 2, 8)}
     p0 = estimator.chance_inlier_probability(threshold_px)
     winner, grics = selection.select_model(

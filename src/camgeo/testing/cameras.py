@@ -179,7 +179,7 @@ def example_pinhole_lens(
     Raises
     ------
     ValueError
-        ``num_distortion`` not one of OpenCV's counts.
+        ``num_distortion`` not one of OpenCV's counts (``PinholeModel``'s check).
 
     Examples
     --------
@@ -187,10 +187,6 @@ def example_pinhole_lens(
     >>> model.num_distortion, size
     (8, (640, 480))
     """
-    if num_distortion not in DISTORTION_COUNTS:
-        raise ValueError(
-            f"num_distortion must be one of {sorted(DISTORTION_COUNTS)}; got {num_distortion!r}"
-        )
     head = [500.0, 480.0, 320.0, 240.0] + ([1.5] if skew else [])
     coefficients = [scale * c for c in EXAMPLE_COEFFICIENTS[:num_distortion]]
     model = PinholeModel(np.array(head + coefficients), num_distortion=num_distortion, skew=skew)

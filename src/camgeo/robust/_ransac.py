@@ -448,6 +448,50 @@ class _Search:
             return True
         return False
 
+    def result(self, confidence: float, max_iterations: int, min_iterations: int, **rules):
+        """The best model, or the reason it is no success, with the counts of the run."""
+        outcome = SearchOutcome(
+            self.best_model,
+            self.best_mask,
+            self.best_count,
+            self.best_score,
+            self.best_raw_count,
+            self.drawn,
+            self.num_models,
+            self.num_degenerate,
+            self.num_rejected,
+            self.num_lo,
+            self.exhaustive,
+            self.needed,
+            self.p0,
+            self.m,
+        )
+        return outcome.result(confidence, max_iterations, min_iterations, **rules)
+
+
+@dataclass(frozen=True)
+class SearchOutcome:
+    """What one search found and counted: the ``_Search`` loop's, or a compiled estimator's.
+
+    ``p0`` is the chance inlier probability (None where the estimator gives none), ``m``
+    the sample size; :meth:`result` applies the success rules and writes the reasons.
+    """
+
+    model: Any
+    mask: np.ndarray
+    count: int
+    score: float
+    raw_count: int
+    drawn: int
+    num_models: int
+    num_degenerate: int
+    num_rejected: int
+    num_lo: int
+    exhaustive: bool
+    needed: float
+    p0: float | None
+    m: int
+
     def result(
         self,
         confidence: float,
@@ -458,28 +502,17 @@ class _Search:
         max_log10_nfa: float,
         require_confidence: bool,
     ) -> RansacResult:
-        """The best model, or the reason it is no success, with the counts of the run."""
-        n, m, best_count = self.n, self.m, self.best_count
-        found = self.best_model is not None
+        """The RansacResult: the best model, or the reason it is no success."""
+        n, m, best_count = len(self.mask), self.m, self.count
+        found = self.model is not None
         drawn_enough = self.exhaustive or (
             self.drawn >= self.needed and self.drawn >= min_iterations
         )
         stop_reason = "confidence" if drawn_enough else "max_iterations"
-        reason = _failure(
-            self.estimator,
-            self.best_model,
-            best_count,
-            self.best_raw_count,
-            min_inliers,
-            self.threshold,
-            self.num_models,
-            n,
-            m,
-            max_log10_nfa,
-        )
+        reason = _failure(self, min_inliers, n, max_log10_nfa)
         log10_nfa = math.inf if not found else math.nan
         if found and self.p0 is not None:
-            log10_nfa = _log10_nfa(self.best_raw_count, n, m, self.p0, self.num_models)
+            log10_nfa = _log10_nfa(self.raw_count, n, m, self.p0, self.num_models)
         reached = 0.0
         if found:
             reached = 1.0 if self.exhaustive else achieved_confidence(best_count, n, m, self.drawn)
@@ -506,13 +539,7 @@ class _Search:
                 None, no_inliers, 0, math.inf, success=False, reason=reason, **counts_kw
             )
         return RansacResult(
-            self.best_model,
-            self.best_mask,
-            best_count,
-            self.best_score,
-            success=True,
-            reason="",
-            **counts_kw,
+            self.model, self.mask, best_count, self.score, success=True, reason="", **counts_kw
         )
 
 
@@ -670,9 +697,7 @@ def _local_optimization(estimator, refine, model, score, mask, t2, options, rng,
     return model, score, mask, improved
 
 
-def _failure(
-    estimator, model, count, raw_count, min_inliers, threshold, num_models, n, m, max_log10_nfa
-) -> str:
+def _failure(outcome: SearchOutcome, min_inliers: int, n: int, max_log10_nfa: float) -> str:
     """Why the best model is not a success ("" when it is one).
 
     The test against chance counts ``raw_count``, the most inliers of a hypothesis as the
@@ -681,14 +706,14 @@ def _failure(
     the noise (a 7-point model refitted to the ~10 points that one of 20,000 hypotheses
     explains by chance explains ~18 of 300).
     """
-    if model is None:
+    if outcome.model is None:
         return "no minimal sample gave a model: every sample was degenerate"
+    count, raw_count, p0 = outcome.count, outcome.raw_count, outcome.p0
     if count < min_inliers:
         return f"the best model has {count} inliers; at least {min_inliers} needed"
-    chance = getattr(estimator, "chance_inlier_probability", None)
-    if chance is not None:
-        p0 = min(max(float(chance(threshold)), 0.0), 1.0)
-        log10_nfa = _log10_nfa(raw_count, n, m, p0, num_models)
+    if p0 is not None:
+        num_models = outcome.num_models
+        log10_nfa = _log10_nfa(raw_count, n, outcome.m, p0, num_models)
         if log10_nfa > max_log10_nfa:
             return (
                 f"the best hypothesis' {raw_count} inliers of {n} are what chance gives: "

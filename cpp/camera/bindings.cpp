@@ -5,6 +5,7 @@
 
 #include "camera/kannala_brandt.h"
 #include "camera/kannala_brandt_limits.h"
+#include "camera/lens.h"
 #include "common/ndarray.h"
 #include "common/small_arrays.h"
 
@@ -186,7 +187,8 @@ nb::object pinhole_project_single(nb::handle points, nb::handle rotation, nb::ha
     for (int j = 0; j < 3; ++j) R[3 * i + j] = r(i, j);
   }
   for (Py_ssize_t i = 0; i < size; ++i) values[i] = k(i);
-  const PinholeProjection lens{values, num_distortion, has_skew, s_max};
+  const PinholeProjection lens =
+      pinhole_projection(values, num_distortion, has_skew, s_max, nullptr);
   const Py_ssize_t n = p.size(0);
   double* uv = nullptr;
   bool* valid = nullptr;
@@ -332,7 +334,33 @@ class PinholeInverseFew {
   PinholeLens lens_{};
 };
 
+// camgeo::Lens over points (N, 3), for tests: (pixels (N, 2), valid (N,), d_points (N, 2, 3)).
+nb::object lens_project(int kind, CF64 params, CF64 extras, CF64 points) {
+  const Lens lens(static_cast<Lens::Kind>(kind), params.data(), static_cast<int>(params.size()),
+                  extras.data(), static_cast<int>(extras.size()));
+  const Py_ssize_t n = static_cast<Py_ssize_t>(points.shape(0));
+  double *pixels = nullptr, *d_points = nullptr;
+  bool* valid = nullptr;
+  const auto steal = [](PyObject* array) {
+    if (array == nullptr) throw nb::python_error();
+    return nb::steal(array);
+  };
+  nb::object pixels_obj = steal(new_f64({n, 2}, &pixels));
+  nb::object valid_obj = steal(new_bool({n}, &valid));
+  nb::object d_points_obj = steal(new_f64({n, 2, 3}, &d_points));
+  const double* p = points.data();
+  for (Py_ssize_t i = 0; i < n; ++i) {
+    valid[i] = lens.project(p + 3 * i, pixels + 2 * i, d_points + 6 * i);
+  }
+  return nb::make_tuple(pixels_obj, valid_obj, d_points_obj);
+}
+
 void bind_camera(nb::module_& m) {
+  m.def("lens_project", &lens_project, nb::arg("kind"), nb::arg("params"), nb::arg("extras"),
+        nb::arg("points"),
+        "(pixels (N, 2), valid (N,), d_points (N, 2, 3)) of camera-frame points (N, 3) "
+        "through camgeo::Lens (cpp/camera/lens.h): kind 0 pinhole, 1 Kannala-Brandt; params, "
+        "extras as camgeo.camera._lens.lens_spec packs them.");
   m.def("pinhole_project_single", &pinhole_project_single, nb::arg("points_world").none(),
         nb::arg("rotation").none(), nb::arg("translation").none(), nb::arg("params").none(),
         nb::arg("num_distortion"), nb::arg("has_skew"), nb::arg("s_max"),

@@ -102,6 +102,51 @@ inline void project_point(const Poly& k, double theta_max2, double x, double y, 
   }
 }
 
+// One point through lens: the pixel, and with kJacobians d pixel / d point into d_point
+// (2x3 row-major) and, where pieces is not nullptr, (xd, yd, q, w) for d pixel / d params.
+template <bool kJacobians>
+inline bool project_one(const KannalaBrandtProjection& lens, double x, double y, double z,
+                        double* pixel, double* d_point, double* pieces) {
+  const Poly k{lens.k1, lens.k2, lens.k3, lens.k4};
+  double xd, yd, q = 0, w = 0, scale = 0, scale_r2 = 0, scale_z = 0;
+  bool valid;
+  project_point<kJacobians>(k, lens.theta_max2, x, y, z, &xd, &yd, &valid, &q, &w, &scale,
+                            &scale_r2, &scale_z);
+  const double fx = lens.fx, fy = lens.fy, skew = lens.skew;
+  pixel[0] = lens.has_skew ? fx * xd + skew * yd + lens.cx : fx * xd + lens.cx;
+  pixel[1] = fy * yd + lens.cy;
+  if (kJacobians) {
+    // The distorted coordinates with respect to the point: scale = theta_d / r is a
+    // function of r^2 and z.
+    const double two_r2 = 2 * scale_r2;
+    const double dxd_dx = scale + two_r2 * x * x;
+    const double dxd_dy = two_r2 * x * y;
+    const double dyd_dy = scale + two_r2 * y * y;
+    const double dxd_dz = scale_z * x;
+    const double dyd_dz = scale_z * y;
+    double* dp = d_point;
+    if (lens.has_skew) {
+      dp[0] = fx * dxd_dx + skew * dxd_dy;
+      dp[1] = fx * dxd_dy + skew * dyd_dy;
+      dp[2] = fx * dxd_dz + skew * dyd_dz;
+    } else {
+      dp[0] = fx * dxd_dx;
+      dp[1] = fx * dxd_dy;
+      dp[2] = fx * dxd_dz;
+    }
+    dp[3] = fy * dxd_dy;
+    dp[4] = fy * dyd_dy;
+    dp[5] = fy * dyd_dz;
+    if (pieces != nullptr) {
+      pieces[0] = xd;
+      pieces[1] = yd;
+      pieces[2] = q;
+      pieces[3] = w;
+    }
+  }
+  return valid;
+}
+
 // Runs body(begin, end) on chunks of [0, n) (camgeo::parallel_for); each returns the sum
 // of x - x over the inputs it read, 0 exactly when they are all finite (NaN otherwise).
 // True when every input was finite.
@@ -116,9 +161,33 @@ bool run_chunks(std::int64_t n, const Body& body) {
 
 }  // namespace
 
+KannalaBrandtProjection kannala_brandt_projection(const double* params, int num_params,
+                                                  double theta_max) {
+  KannalaBrandtProjection lens{};
+  lens.fx = params[0];
+  lens.fy = params[1];
+  lens.cx = params[2];
+  lens.cy = params[3];
+  lens.has_skew = num_params == 9;
+  lens.skew = lens.has_skew ? params[4] : 0.0;
+  lens.k1 = params[num_params - 4];
+  lens.k2 = params[num_params - 3];
+  lens.k3 = params[num_params - 2];
+  lens.k4 = params[num_params - 1];
+  lens.theta_max2 = theta_max * theta_max;
+  return lens;
+}
+
+bool KannalaBrandtProjection::project(double x, double y, double z, double* pixel,
+                                      double* d_point, double* pieces) const {
+  if (d_point == nullptr) return project_one<false>(*this, x, y, z, pixel, nullptr, nullptr);
+  return project_one<true>(*this, x, y, z, pixel, d_point, pieces);
+}
+
 KannalaBrandt::KannalaBrandt(const double* params, int num_params, double theta_max,
                              double radius_max, int max_steps, double tolerance, int table_size)
-    : fx_(params[0]),
+    : projection_(kannala_brandt_projection(params, num_params, theta_max)),
+      fx_(params[0]),
       fy_(params[1]),
       cx_(params[2]),
       cy_(params[3]),
@@ -138,17 +207,13 @@ KannalaBrandt::KannalaBrandt(const double* params, int num_params, double theta_
 
 bool KannalaBrandt::project(const double* points, std::int64_t n, double* pixels,
                             bool* valid) const {
-  const Poly k{k1_, k2_, k3_, k4_};
   return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
     double probe = 0;
     for (std::int64_t i = begin; i < end; ++i) {
       const double* p = points + 3 * i;
       probe += (p[0] - p[0]) + (p[1] - p[1]) + (p[2] - p[2]);
-      double xd, yd;
-      project_point<false>(k, theta_max2_, p[0], p[1], p[2], &xd, &yd, valid + i, nullptr,
-                           nullptr, nullptr, nullptr, nullptr);
-      pixels[2 * i] = has_skew_ ? fx_ * xd + skew_ * yd + cx_ : fx_ * xd + cx_;
-      pixels[2 * i + 1] = fy_ * yd + cy_;
+      valid[i] = project_one<false>(projection_, p[0], p[1], p[2], pixels + 2 * i, nullptr,
+                                    nullptr);
     }
     return probe;
   });
@@ -156,7 +221,6 @@ bool KannalaBrandt::project(const double* points, std::int64_t n, double* pixels
 
 bool KannalaBrandt::project_jacobians(const double* points, std::int64_t n, double* pixels,
                                       bool* valid, double* d_points, double* d_params) const {
-  const Poly k{k1_, k2_, k3_, k4_};
   const int np = num_params_;
   const int first = has_skew_ ? 5 : 4;
   return run_chunks(n, [&](std::int64_t begin, std::int64_t end) {
@@ -165,32 +229,10 @@ bool KannalaBrandt::project_jacobians(const double* points, std::int64_t n, doub
       const double* p = points + 3 * i;
       const double x = p[0], y = p[1], z = p[2];
       probe += (x - x) + (y - y) + (z - z);
-      double xd, yd, q, w, scale, scale_r2, scale_z;
-      project_point<true>(k, theta_max2_, x, y, z, &xd, &yd, valid + i, &q, &w, &scale,
-                          &scale_r2, &scale_z);
-      pixels[2 * i] = has_skew_ ? fx_ * xd + skew_ * yd + cx_ : fx_ * xd + cx_;
-      pixels[2 * i + 1] = fy_ * yd + cy_;
-      // The distorted coordinates with respect to the point: scale = theta_d / r is a
-      // function of r^2 and z.
-      const double two_r2 = 2 * scale_r2;
-      const double dxd_dx = scale + two_r2 * x * x;
-      const double dxd_dy = two_r2 * x * y;
-      const double dyd_dy = scale + two_r2 * y * y;
-      const double dxd_dz = scale_z * x;
-      const double dyd_dz = scale_z * y;
-      double* dp = d_points + 6 * i;
-      if (has_skew_) {
-        dp[0] = fx_ * dxd_dx + skew_ * dxd_dy;
-        dp[1] = fx_ * dxd_dy + skew_ * dyd_dy;
-        dp[2] = fx_ * dxd_dz + skew_ * dyd_dz;
-      } else {
-        dp[0] = fx_ * dxd_dx;
-        dp[1] = fx_ * dxd_dy;
-        dp[2] = fx_ * dxd_dz;
-      }
-      dp[3] = fy_ * dxd_dy;
-      dp[4] = fy_ * dyd_dy;
-      dp[5] = fy_ * dyd_dz;
+      double pieces[4];
+      valid[i] = project_one<true>(projection_, x, y, z, pixels + 2 * i, d_points + 6 * i,
+                                   pieces);
+      const double xd = pieces[0], yd = pieces[1], q = pieces[2], w = pieces[3];
       // With respect to the parameters: d(xd, yd) / dk_i = q w^i (x, y).
       double* du = d_params + 2 * np * i;
       double* dv = du + np;

@@ -34,6 +34,26 @@ namespace camgeo {
 typedef double Pair __attribute__((vector_size(16)));
 typedef std::int64_t Mask __attribute__((vector_size(16)));
 
+// One model's projection, point by point: what KannalaBrandt's array maps and camgeo::Lens
+// (camera/lens.h) run.
+struct KannalaBrandtProjection {
+  double fx, fy, cx, cy, skew;  // skew 0 without one
+  bool has_skew;
+  double k1, k2, k3, k4;
+  double theta_max2;  // theta_max^2: valid below it
+
+  // Pixel (2,) of the camera-frame point (x, y, z) and whether it is valid (theta <
+  // theta_max, not on the negative optical axis or at the centre). Unless d_point is
+  // nullptr, also d pixel / d point into d_point (2x3 row-major) and, unless pieces is
+  // nullptr, (xd, yd, theta / r, theta^2) into pieces (4,), for the parameter derivatives.
+  bool project(double x, double y, double z, double* pixel, double* d_point,
+               double* pieces) const;
+};
+
+// The projection of params = fx, fy, cx, cy, [skew,] k1..k4 (num_params 8 or 9).
+KannalaBrandtProjection kannala_brandt_projection(const double* params, int num_params,
+                                                  double theta_max);
+
 class KannalaBrandt {
  public:
   // params: fx, fy, cx, cy, [skew,] k1, k2, k3, k4 (num_params 8, or 9 with skew).
@@ -75,6 +95,7 @@ class KannalaBrandt {
   template <typename Load, typename Store>
   bool invert(std::int64_t n, const Load& load, const Store& store) const;
 
+  KannalaBrandtProjection projection_;
   double fx_, fy_, cx_, cy_, skew_;
   bool has_skew_;
   int num_params_;

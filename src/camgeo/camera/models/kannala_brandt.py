@@ -230,7 +230,7 @@ class KannalaBrandtModel(CameraModel):
 
     name = "kannala_brandt"
 
-    __slots__ = ("_has_skew", "_limits_cache", "_inverse_cache", "_kernel_cache")
+    __slots__ = ("_has_skew", "_limits_cache", "_inverse_cache", "_kernel_cache", "_lens_spec")
 
     def __init__(self, params: Any, *, skew: bool = False):
         super().__init__(params, self.param_names_for(skew=skew))
@@ -238,6 +238,7 @@ class KannalaBrandtModel(CameraModel):
         self._limits_cache = None
         self._inverse_cache = None
         self._kernel_cache = None
+        self._lens_spec = None  # camera/_lens.py's cache
 
     @staticmethod
     def param_names_for(*, skew: bool = False) -> tuple[str, ...]:

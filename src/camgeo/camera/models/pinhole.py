@@ -500,6 +500,7 @@ class PinholeModel(CameraModel):
         "_kernel_arguments",
         "_single",
         "_inverse",
+        "_lens_spec",
     )
 
     def __init__(self, params: Any, *, num_distortion: int | None = None, skew: bool = False):
@@ -533,6 +534,7 @@ class PinholeModel(CameraModel):
         self._kernel_arguments = None
         self._single = None
         self._inverse = None
+        self._lens_spec = None  # camera/_lens.py's cache
 
     # Constructors --------------------------------------------------------------------
 

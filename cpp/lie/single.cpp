@@ -10,6 +10,24 @@ namespace {
 // so3.py's series thresholds and coefficients (_SMALL_U, _SINC, _COSC, _LOG_SMALL_U, _ATANC).
 constexpr double kSmallU = 1e-8;
 constexpr double kLogSmallU = 1e-4;
+// so3.py's _JAC_U: below it (t - sin t) / t^3 is its series of 8 terms (_SINC3).
+constexpr double kJacobianU = 0.25;
+
+// (t - sin t) / t^3 of t = sqrt(u).
+double sinc3(double u) {
+  if (u >= kJacobianU) {
+    const double t = std::sqrt(u);
+    return (t - std::sin(t)) / (t * t * t);
+  }
+  // (-1)^n / (2 n + 3)!, n = 0..7, by Horner as so3.py's _poly.
+  static constexpr double kSeries[8] = {
+      1.0 / 6.0,           -1.0 / 120.0,          1.0 / 5040.0,
+      -1.0 / 362880.0,     1.0 / 39916800.0,      -1.0 / 6227020800.0,
+      1.0 / 1307674368000.0, -1.0 / 355687428096000.0};
+  double sum = kSeries[7];
+  for (int n = 6; n >= 0; --n) sum = sum * u + kSeries[n];
+  return sum;
+}
 
 }  // namespace
 
@@ -34,6 +52,25 @@ void so3_exp(const double w[3], double R[9]) {
   R[6] = oxz - sy;
   R[7] = oyz + sx;
   R[8] = diag + cosc * z * z;
+}
+
+void se3_exp(const double twist[6], double R[9], double t[3]) {
+  const double* w = twist + 3;
+  so3_exp(w, R);
+  const double x = w[0], y = w[1], z = w[2];
+  const double u = x * x + y * y + z * z;
+  const bool small = u < kSmallU;
+  const double s = std::sqrt(small ? 1.0 : u);
+  const double half_sinc = std::sin(0.5 * s) / s;
+  const double sinc = small ? (-1.0 / 6) * u + 1.0 : std::sin(s) / s;
+  const double cosc = small ? (-1.0 / 24) * u + 1.0 / 2 : 2.0 * half_sinc * half_sinc;
+  const double outer = sinc3(u);
+  // J_l = sinc I + cosc hat(w) + outer w w^T, applied to v.
+  const double v0 = twist[0], v1 = twist[1], v2 = twist[2];
+  const double dot = outer * (x * v0 + y * v1 + z * v2);
+  t[0] = sinc * v0 + cosc * (y * v2 - z * v1) + dot * x;
+  t[1] = sinc * v1 + cosc * (z * v0 - x * v2) + dot * y;
+  t[2] = sinc * v2 + cosc * (x * v1 - y * v0) + dot * z;
 }
 
 void so3_log(const double R[9], double w[3]) {

@@ -9,6 +9,10 @@ namespace camgeo {
 // R = exp(hat(w)) (Rodrigues, with the series below |w| = 1e-4).
 void so3_exp(const double w[3], double R[9]);
 
+// exp([v, w]) = [[exp(hat(w)), J_l(w) v], [0, 1]] (Pose.exp: the left Jacobian J_l with
+// so3.py's series below |w|^2 = 0.25).
+void se3_exp(const double twist[6], double R[9], double t[3]);
+
 // w = log(R), angle in [0, pi] (the axis from the symmetric part beyond pi / 2).
 void so3_log(const double R[9], double w[3]);
 

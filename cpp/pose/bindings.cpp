@@ -1,8 +1,31 @@
 // Bindings of the pose room (camgeo._core.pose).
 #include "common/ndarray.h"
+#include "camera/lens.h"
 #include "pose/p3p.h"
+#include "pose/refine_pose.h"
 
 namespace camgeo {
+
+namespace {
+
+using Vector = nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu, nb::ndim<1>>;
+
+Lens make_lens(int kind, Vector params, Vector extras) {
+  return Lens(static_cast<Lens::Kind>(kind), params.data(), static_cast<int>(params.shape(0)),
+              extras.data(), static_cast<int>(extras.shape(0)));
+}
+
+nb::ndarray<nb::numpy, double> new_array(std::initializer_list<std::size_t> shape,
+                                         const double* values) {
+  std::size_t size = 1;
+  for (std::size_t d : shape) size *= d;
+  auto* data = new double[size];
+  std::copy(values, values + size, data);
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return nb::ndarray<nb::numpy, double>(data, shape, owner);
+}
+
+}  // namespace
 
 void bind_pose(nb::module_& m) {
   using Problems = nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu,
@@ -20,6 +43,40 @@ void bind_pose(nb::module_& m) {
       "Lambda Twist P3P on S problems: unit rays (S, 3, 3) and world points (S, 3, 3), one\n"
       "correspondence per row, fill models (S, 4, 3, 4), each [R | t] of cam_from_world, and\n"
       "valid (S, 4), which slots hold a solution (the others [I | 0]). Same S everywhere.");
+  m.def(
+      "refine_camera_pose",
+      [](int kind, Vector params, Vector extras, CF64 points, CF64 pixels, Bool used,
+         CF64 rotation, CF64 translation, int loss, double loss_scale, int max_iterations,
+         double noise, F64 residuals) {
+        const Lens lens = make_lens(kind, params, extras);
+        RefineOptions options;
+        options.loss = static_cast<LossKind>(loss);
+        options.loss_scale = loss_scale;
+        options.max_iterations = max_iterations;
+        options.noise = noise;
+        RefineOutcome out;
+        bool all_in_front = true;
+        std::int64_t m;
+        {
+          nb::gil_scoped_release release;
+          m = refine_on_mask(lens, points.data(), pixels.data(),
+                             static_cast<std::int64_t>(points.shape(0)), used.data(),
+                             rotation.data(), translation.data(), options, &out,
+                             residuals.data(), &all_in_front);
+        }
+        if (m < 3) return nb::make_tuple(m);
+        return nb::make_tuple(m, new_array({3, 3}, out.rotation), new_array({3}, out.translation),
+                              static_cast<int>(out.termination), out.num_iterations,
+                              out.failed_at, out.jacobian_failed, out.solver_failed,
+                              new_array({6, 6}, out.covariance), all_in_front);
+      },
+      "refine_camera_pose on N points of one camera (kind, params, extras: camgeo.camera._lens):\n"
+      "points (N, 3), pixels (N, 2), used (N,) bool (updated: the points behind the camera at\n"
+      "the start are dropped), the start (3, 3) and (3,), the loss (its index in\n"
+      "camgeo.optim.LOSSES), its scale, the most iterations and the pixel noise (<= 0:\n"
+      "estimated); fills residuals (N, 2). Returns (m,) when fewer than 3 points are used, else\n"
+      "(m, rotation, translation, termination, iterations, failed_at, jacobian_failed,\n"
+      "solver_failed, covariance (6, 6), all_in_front).");
 }
 
 }  // namespace camgeo

@@ -23,8 +23,18 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._compiled import fast
 from camgeo._validation import as_float_arrays, check_positive, shape_error
+from camgeo.camera._lens import lens_spec
 from camgeo.lie.se3 import Pose
+
+# The losses of camgeo._core.pose.refine_camera_pose by code: optim.LOSSES in its order
+# (held to it by tests/pose/test_compiled_pose.py; importing optim here would load SciPy).
+LOSS_CODES = {
+    name: k for k, name in enumerate(("linear", "huber", "soft_l1", "cauchy", "arctan", "tukey"))
+}
+# Its termination codes below this one are optim.Termination's converged ones.
+_CONVERGED_CODES = 4
 
 __all__ = ["PoseRefinement", "refine_camera_pose"]
 
@@ -172,21 +182,17 @@ def refine_camera_pose(
         _backend.to_numpy(cam_from_world.translation).astype(np.float64),
         ("cam", "world"),
     )
+    compiled = _compiled_refinement(
+        model, points, pixels, used, start, loss, loss_scale_px, noise_px, max_iterations
+    )
+    if compiled is not None:
+        return compiled
     _, front = model.project(start.apply(points, check_finite=False), check_finite=False)
     used &= _backend.to_numpy(front)
     idx = np.flatnonzero(used)
     nan6 = np.full((6, 6), np.nan)
     if len(idx) < 3:
-        return PoseRefinement(
-            start,
-            nan6,
-            np.zeros((n, 2)),
-            used,
-            float("nan"),
-            False,
-            f"{len(idx)} usable points (in the mask and in front of the camera); 3 needed",
-            0,
-        )
+        return _too_few(start, used, len(idx))
     sub_points, sub_pixels = points[idx], pixels[idx]
     group = ResidualGroup(
         "pixels",
@@ -207,10 +213,94 @@ def refine_camera_pose(
     rms = float(np.sqrt(np.mean(np.sum(residuals[idx] ** 2, axis=1))))
     success, reason = bool(result.success), result.reason if not result.success else ""
     if not np.all(_backend.to_numpy(front)):
-        success, reason = False, "the refined pose puts some of the points behind the camera"
+        success, reason = False, _BEHIND
     return PoseRefinement(
         pose, np.asarray(matrix), residuals, used, rms, success, reason, result.num_iterations
     )
+
+
+_BEHIND = "the refined pose puts some of the points behind the camera"
+
+
+def _too_few(start: Pose, used: np.ndarray, count: int) -> PoseRefinement:
+    """The failure for fewer than 3 usable points (nothing is refined)."""
+    reason = f"{count} usable points (in the mask and in front of the camera); 3 needed"
+    n = len(used)
+    return PoseRefinement(
+        start, np.full((6, 6), np.nan), np.zeros((n, 2)), used, float("nan"), False, reason, 0
+    )
+
+
+def _compiled_refinement(
+    model, points, pixels, used, start, loss, loss_scale_px, noise_px, max_iterations
+) -> PoseRefinement | None:
+    """The refinement in one compiled call (camgeo._core.pose), or None for the generic path.
+
+    Taken for a camera model that camera/lens.h computes (``lens_spec``), a loss named in
+    ``optim.LOSSES`` and a valid ``max_iterations``; the loop is optim's, on the same
+    problem (tests/pose/test_compiled_pose.py holds the two to 1e-9).
+    """
+    kernels = fast.pose
+    if kernels is None or not isinstance(loss, str) or loss not in LOSS_CODES:
+        return None
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int):
+        return None
+    if max_iterations < 0:
+        return None
+    spec = lens_spec(model)
+    if spec is None:
+        return None
+    n = len(points)
+    residuals = np.empty((n, 2))
+    out = kernels.refine_camera_pose(
+        *spec,
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(pixels, dtype=np.float64),
+        used,
+        start.rotation,
+        start.translation,
+        LOSS_CODES[loss],
+        float(loss_scale_px),
+        max_iterations,
+        -1.0 if noise_px is None else float(noise_px),
+        residuals,
+    )
+    count = out[0]
+    if count < 3:
+        return _too_few(start, used, count)
+    _, rotation, translation, code, iterations, failed_at, jacobian, solver, covariance, front = out
+    success = code < _CONVERGED_CODES
+    reason = "" if success else _reason(code, max_iterations, failed_at, jacobian, solver)
+    if not front:
+        success, reason = False, _BEHIND
+    pose = Pose._trusted(rotation, translation, ("cam", "world"))
+    rms = float(np.sqrt(np.mean(np.sum(residuals[used] ** 2, axis=1))))
+    return PoseRefinement(pose, covariance, residuals, used, rms, success, reason, iterations)
+
+
+def _reason(code, max_iterations, failed_at, jacobian, solver) -> str:
+    """optim's reason text for a refinement that did not converge (termination ``code``)."""
+    # optim (and SciPy) load only for a failure's text
+    from camgeo.optim.lm import MAX_DAMPING, Termination
+
+    termination = tuple(Termination)[code]
+    if termination is Termination.MAX_ITERATIONS:
+        detail = f"({max_iterations} reached)"
+    elif termination is Termination.NO_DECREASE:
+        detail = (
+            "(the linear solver failed)"
+            if solver
+            else f"(damping above {MAX_DAMPING:g}; check the Jacobians with check_jacobians)"
+        )
+    else:
+        what = (
+            "a non-finite Jacobian for block 'cam_from_world'"
+            if jacobian
+            else ("non-finite residuals")
+        )
+        where = "the start" if failed_at == 0 else f"iteration {failed_at}"
+        detail = f"(residual group 'pixels' returned {what} at {where})"
+    return f"{termination.value} {detail}"
 
 
 def _reprojection(points, pixels, model):

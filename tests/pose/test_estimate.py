@@ -296,3 +296,86 @@ def test_unchecked_nan_pixel_is_a_failure_not_a_linalg_error(method):
     assert "1 of 40 correspondences hold NaN or infinite values" in result.reason
     with pytest.raises(ValueError, match="pixels must be finite"):
         find_camera_pose(points, pixels, camera, method=method, rng=0)
+
+
+def _tless_errors(threshold, seeds):
+    """Rotation errors (degrees) and ADD (mm) of find_camera_pose on T-LESS over seeds."""
+    K, truth, pixels, points = _tless()
+    camera = create_camera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
+    rotations, adds = [], []
+    for seed in seeds:
+        result = find_camera_pose(points, pixels, camera, threshold_px=threshold, rng=seed)
+        assert result.success and result.method == "p3p_ransac"
+        pose = result.cam_from_world
+        rotations.append(float(np.degrees(pose.rotation_angle_to(truth))))
+        adds.append(
+            float(np.mean(np.linalg.norm(pose.apply(points) - truth.apply(points), axis=1)))
+        )
+    return np.median(rotations), np.median(adds)
+
+
+@pytest.mark.data("tless-pnp-scene")
+@pytest.mark.parametrize("threshold", [2.0, 5.0])
+def test_find_camera_pose_tless_sigma_consensus_accuracy(threshold):
+    """The real T-LESS problem (heavy-tailed noise): within 2.8 degrees and 8 mm ADD.
+
+    Least squares over the inliers landed 3.2 degrees / 8.1 mm off at 2 px and
+    4.5 degrees / 9.2 mm at 5 px (the wide errors within the threshold pull it);
+    the sigma-consensus refinement lands 2.3 / 6.9 and 2.5 / 7.6.
+    """
+    rotation, add = _tless_errors(threshold, range(5))
+    assert rotation <= 2.8 and add <= 8.0
+
+
+def _heavy_tailed(seed, *, wide_ratio=0.4, outlier_ratio=0.2):
+    """A PnP problem whose inlier noise is a mixture: 0.5 px, and 3 px for ``wide_ratio``."""
+    scene, points, pixels, camera = _inputs(seed, num_points=300)
+    rng = np.random.default_rng(seed + 1000)
+    kind = rng.random(len(pixels))
+    sigma = np.where(kind < wide_ratio, 3.0, 0.5)
+    pixels = pixels + rng.normal(size=pixels.shape) * sigma[:, None]
+    outlier = kind > 1.0 - outlier_ratio
+    pixels[outlier] = rng.uniform((0, 0), scene.image_size, size=(int(outlier.sum()), 2))
+    return scene.cams_from_world[0], points, pixels, camera
+
+
+@pytest.mark.parametrize("threshold", [3.0, 8.0])
+def test_find_camera_pose_heavy_tailed_noise_beats_least_squares(threshold):
+    """Mixed 0.5 / 3 px noise and 20 % outliers: closer to the truth than least squares.
+
+    Least squares on the same inliers from the same start is the refinement it replaces.
+    """
+    ours, least_squares = [], []
+    for seed in range(12):
+        truth, points, pixels, camera = _heavy_tailed(seed)
+        result = find_camera_pose(points, pixels, camera, threshold_px=threshold, rng=seed)
+        assert result.success and result.method == "p3p_ransac"
+        refit = refine_camera_pose(
+            points, pixels, camera, result.cam_from_world, mask=result.ransac.inlier_mask
+        )
+        ours.append(float(np.degrees(result.cam_from_world.rotation_angle_to(truth))))
+        least_squares.append(float(np.degrees(refit.cam_from_world.rotation_angle_to(truth))))
+    assert np.median(ours) < 0.8 * np.median(least_squares)
+    assert np.median(ours) < 0.15
+
+
+def test_find_camera_pose_sigma_consensus_only_after_ransac():
+    """A direct fit (no outliers) keeps plain least squares; a named loss is kept after RANSAC."""
+    scene, points, pixels, camera = _inputs(4, num_points=60, noise_px=0.5)
+    direct = find_camera_pose(points, pixels, camera, threshold_px=4.0)
+    refit = refine_camera_pose(points, pixels, camera, direct.cam_from_world)
+    assert direct.method == "epnp"
+    assert direct.cam_from_world.rotation_angle_to(refit.cam_from_world) < 1e-9
+    truth, points, pixels, camera = _heavy_tailed(0)
+    huber = find_camera_pose(points, pixels, camera, threshold_px=8.0, loss="huber", rng=0)
+    start = find_camera_pose(points, pixels, camera, threshold_px=8.0, refine=False, rng=0)
+    again = refine_camera_pose(
+        points,
+        pixels,
+        camera,
+        start.cam_from_world,
+        mask=start.ransac.inlier_mask,
+        loss="huber",
+        loss_scale_px=4.0,
+    )
+    assert huber.cam_from_world.rotation_angle_to(again.cam_from_world) < 1e-9

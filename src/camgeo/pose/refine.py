@@ -99,11 +99,12 @@ def refine_camera_pose(
         The starting extrinsics.
     mask : array_like of bool, shape (N,), optional
         The points to use (the inliers of a robust estimate); all by default.
-    loss : str
+    loss : str or Loss
         A loss of :mod:`camgeo.optim.losses` (``"linear"``, ``"huber"``,
-        ``"cauchy"``, ...) on each point's squared pixel error.
+        ``"cauchy"``, ...) on each point's squared pixel error, or a Loss
+        instance (with its own scale).
     loss_scale_px : float
-        The loss's scale in pixels, > 0.
+        The scale in pixels of a loss given by name, > 0.
     noise_px : float, optional
         The pixel noise (standard deviation per coordinate) for the
         covariance; estimated from the residuals when None.
@@ -193,7 +194,7 @@ def refine_camera_pose(
         _reprojection(sub_points, sub_pixels, model),
         ["cam_from_world"],
         loss=loss,
-        loss_scale=loss_scale_px,
+        loss_scale=loss_scale_px if isinstance(loss, str) else None,  # a Loss has its own
     )
     problem = Problem([ParameterBlock("cam_from_world", start)], [group])
     result = solve_least_squares(problem, max_iterations=max_iterations)

@@ -23,7 +23,15 @@
 namespace camgeo {
 
 // The losses of camgeo.optim.losses, by their index in LOSSES order.
-enum class LossKind : int { kLinear = 0, kHuber, kSoftL1, kCauchy, kArctan, kTukey };
+enum class LossKind : int {
+  kLinear = 0,
+  kHuber,
+  kSoftL1,
+  kCauchy,
+  kArctan,
+  kTukey,
+  kSigmaConsensus,
+};
 
 // rho(s) and rho'(s) of a loss at scale a (rho'' is not needed: IRLS).
 inline void evaluate_loss(LossKind kind, double a2, double s, double* rho, double* rho1) {
@@ -55,11 +63,22 @@ inline void evaluate_loss(LossKind kind, double a2, double s, double* rho, doubl
       r = std::atan(z);
       d = 1.0 / (1.0 + z * z);
       break;
-    default: {  // kTukey
+    case LossKind::kTukey: {
       const bool inlier = z <= 1.0;
       const double rest = inlier ? 1.0 - z : 0.0;
       r = inlier ? (1.0 - rest * rest * rest) / 3.0 : 1.0 / 3.0;
       d = rest * rest;
+      break;
+    }
+    default: {  // kSigmaConsensus: optim.SigmaConsensusLoss, c = sqrt(-2 ln 0.01) / sqrt 2
+      const double c = std::sqrt(-2.0 * std::log(0.01)) / std::sqrt(2.0);
+      const double erf_c = std::erf(c);
+      const double x = std::sqrt(std::min(std::max(z, 0.0), 1.0));
+      const double e = std::erf(c * x);
+      const double integral =
+          x * x * e - e / (2.0 * c * c) + x * std::exp(-c * c * x * x) / (c * std::sqrt(M_PI));
+      r = (x * x * erf_c - integral) / erf_c;
+      d = (erf_c - e) / erf_c;
       break;
     }
   }

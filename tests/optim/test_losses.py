@@ -29,6 +29,8 @@ def test_loss_values_and_derivatives(name, scale):
     assert np.all(np.diff(rho) >= 0) and np.all(rho1 >= 0)
     step = 1e-5 * (s + scale**2)  # central differences at a step relative to the scale
     kink = (np.abs(s - scale**2) < 2 * step) | (s == 0)  # joints, and one-sided at 0
+    if name == "sigma_consensus":  # its weight has a square-root cusp at 0
+        kink |= s < 1e-3 * scale**2
     upper, lower = loss.evaluate(s + step), loss.evaluate(np.maximum(s - step, 0.0))
     span = (s + step) - np.maximum(s - step, 0.0)
     np.testing.assert_allclose(((upper[0] - lower[0]) / span)[~kink], rho1[~kink], rtol=1e-5)

@@ -10,6 +10,8 @@ See docs/optim.md, "Robust losses".
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from camgeo._validation import check_choice, check_positive
@@ -22,6 +24,7 @@ __all__ = [
     "CauchyLoss",
     "ArctanLoss",
     "TukeyLoss",
+    "SigmaConsensusLoss",
     "LOSSES",
     "make_loss",
 ]
@@ -130,9 +133,58 @@ class TukeyLoss(Loss):
         return rho, rest * rest, -2.0 * rest
 
 
+class SigmaConsensusLoss(Loss):
+    """MAGSAC++'s sigma-consensus (Barath et al., CVPR 2020): the noise marginalized out.
+
+    The inlier noise sigma is unknown, uniform on ``(0, sigma_max]``, with ``scale`` the
+    0.99 quantile of a 2D inlier's residual norm at ``sigma_max`` (``scale = k sigma_max``,
+    ``k = sqrt(-2 ln 0.01)``). The weight ``rho'`` of a residual of norm ``r`` is its
+    likelihood so marginalized over ``r``: ``(erf(c) - erf(c r / scale)) / erf(c)``,
+    ``c = k / sqrt 2``; 1 at 0, falling to 0 at the scale, 0 beyond; ``rho`` its integral.
+    """
+
+    name = "sigma_consensus"
+
+    def _unit(self, z):
+        c = _SIGMA_C
+        x = np.sqrt(np.clip(z, 0.0, 1.0))
+        e = _erf(c * x)
+        # int_0^x 2 v erf(c v) dv = x^2 erf(cx) - erf(cx) / (2 c^2) + x exp(-c^2 x^2) / (c sqrt(pi))
+        integral = x * x * e - e / (2.0 * c * c) + x * np.exp(-c * c * x * x) / (c * _ROOT_PI)
+        rho = (x * x * _ERF_C - integral) / _ERF_C
+        # rho'' = -c exp(-c^2 z) / (sqrt(pi z) erf(c)) inside (a cusp: -inf at 0), 0 beyond.
+        inside = (z > 0.0) & (z < 1.0)
+        safe = np.where(inside, z, 1.0)
+        rho2 = np.where(
+            inside, -c * np.exp(-c * c * safe) / (_ROOT_PI * np.sqrt(safe) * _ERF_C), 0.0
+        )
+        rho2 = np.where(z == 0.0, -np.inf, rho2)
+        return rho, (_ERF_C - e) / _ERF_C, rho2
+
+
+_SIGMA_C = math.sqrt(-2.0 * math.log(0.01)) / math.sqrt(2.0)
+_ERF_C = math.erf(_SIGMA_C)
+_ROOT_PI = math.sqrt(math.pi)
+_erf_scalar = np.frompyfunc(math.erf, 1, 1)
+
+
+def _erf(x: np.ndarray) -> np.ndarray:
+    """``erf`` elementwise (math.erf: NumPy has none and SciPy would be loaded for it)."""
+    return np.asarray(_erf_scalar(x), dtype=np.float64)
+
+
 #: The losses by name (SciPy's names where SciPy has the loss).
 LOSSES = {
-    cls.name: cls for cls in (TrivialLoss, HuberLoss, SoftL1Loss, CauchyLoss, ArctanLoss, TukeyLoss)
+    cls.name: cls
+    for cls in (
+        TrivialLoss,
+        HuberLoss,
+        SoftL1Loss,
+        CauchyLoss,
+        ArctanLoss,
+        TukeyLoss,
+        SigmaConsensusLoss,
+    )
 }
 
 

@@ -10,8 +10,6 @@ See docs/solvers.md, "find_camera_pose, the pipeline" (what ``method="auto"`` do
 
 from __future__ import annotations
 
-import functools
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -398,12 +396,12 @@ def _refined(problem, seeds, inliers, refine, loss, robust=False):
     """The refinement: each seed's pose, RMS error over the inliers (px) and covariance.
 
     ``robust`` (a RANSAC result refined with the default ``loss="linear"``): the loss is
-    the sigma-consensus loss (:func:`_sigma_consensus_loss`) at the threshold instead.
+    ``ROBUST_LOSS`` with the threshold as its scale instead.
     """
     points, pixels, model = problem.points, problem.pixels, problem.model
     scale = problem.threshold_px / 2.0
     if robust and loss == "linear":
-        loss = _sigma_consensus_loss()(problem.threshold_px)
+        loss, scale = ROBUST_LOSS, problem.threshold_px
     poses, errors, covariances = [], [], []
     for k, seed in enumerate(seeds):
         if refine:
@@ -484,6 +482,12 @@ def _report(problem, image_size, poses, errors, covariances, used, ransac_result
     )
 
 
+# The refinement's loss after RANSAC, where the default loss="linear" was asked for: MAGSAC++'s
+# sigma-consensus (optim.SigmaConsensusLoss), with the threshold as the 0.99 quantile of an
+# inlier's residual at the largest noise; on heavy-tailed noise least squares over the
+# inliers is pulled by the wide errors within the threshold (docs/solvers.md).
+ROBUST_LOSS = "sigma_consensus"
+
 # World points closer than this (relative to the size of the point set) are one point repeated:
 # copies observed at the same or at different pixels are repeated measurements of one point and
 # add no constraint that decides between the poses of the distinct points.
@@ -516,52 +520,3 @@ def _rms(errors: np.ndarray) -> float:
 def _closer(pose, first, second) -> bool:
     """True when ``pose`` is closer (in rotation) to ``first`` than to ``second``."""
     return float(pose.rotation_angle_to(first)) <= float(pose.rotation_angle_to(second))
-
-
-# sigma-consensus (MAGSAC++, Barath et al., CVPR 2020): the inlier noise sigma is unknown,
-# uniform on (0, sigma_max], with the threshold the 0.99 quantile of an inlier's residual norm
-# at sigma_max (chi with 2 degrees of freedom: threshold = 3.035 sigma_max).
-_SIGMA_QUANTILE = math.sqrt(-2.0 * math.log(0.01))
-_erf = np.frompyfunc(math.erf, 1, 1)
-
-
-def _sigma_consensus_weight(z: np.ndarray) -> np.ndarray:
-    """The weight ``rho'`` of squared residual norms ``z`` (in threshold units), 1 at 0, 0 from 1.
-
-    The likelihood of a residual norm ``r`` marginalized over sigma, divided by ``r`` (the
-    2D Gaussian's radial factor): ``erf(k / sqrt 2) - erf(k r / (sqrt 2 T))``, normalized.
-    """
-    c = _SIGMA_QUANTILE / math.sqrt(2.0)
-    root = np.sqrt(np.clip(z, 0.0, 1.0))
-    erf_c = math.erf(c)
-    return (erf_c - _erf(c * root).astype(np.float64)) / erf_c
-
-
-def _sigma_consensus_rho(z: np.ndarray) -> np.ndarray:
-    """The integral of :func:`_sigma_consensus_weight` from 0 to ``z`` (constant from 1)."""
-    c = _SIGMA_QUANTILE / math.sqrt(2.0)
-    x = np.sqrt(np.clip(z, 0.0, 1.0))
-    e = _erf(c * x).astype(np.float64)
-    # int_0^x 2 v erf(c v) dv = x^2 erf(cx) - erf(cx) / (2 c^2) + x exp(-c^2 x^2) / (c sqrt(pi))
-    integral = x * x * e - e / (2.0 * c * c) + x * np.exp(-c * c * x * x) / (c * math.sqrt(math.pi))
-    erf_c = math.erf(c)
-    return (x * x * erf_c - integral) / erf_c
-
-
-@functools.cache
-def _sigma_consensus_loss():
-    """The class of the sigma-consensus loss of the refinement after RANSAC (scale: threshold).
-
-    Residuals weigh less as they grow and not at all beyond the threshold: on heavy-tailed
-    noise, least squares over the inliers is pulled by the wide errors within the threshold.
-    """
-    # camgeo.optim loads with the first refinement, not with this module
-    from camgeo.optim.losses import Loss
-
-    class SigmaConsensusLoss(Loss):
-        name = "sigma_consensus"
-
-        def _unit(self, z):
-            return _sigma_consensus_rho(z), _sigma_consensus_weight(z), np.zeros_like(z)
-
-    return SigmaConsensusLoss

@@ -31,7 +31,10 @@ from camgeo.lie.se3 import Pose
 # The losses of camgeo._core.pose.refine_camera_pose by code: optim.LOSSES in its order
 # (held to it by tests/pose/test_compiled_pose.py; importing optim here would load SciPy).
 LOSS_CODES = {
-    name: k for k, name in enumerate(("linear", "huber", "soft_l1", "cauchy", "arctan", "tukey"))
+    name: k
+    for k, name in enumerate(
+        ("linear", "huber", "soft_l1", "cauchy", "arctan", "tukey", "sigma_consensus")
+    )
 }
 # Its termination codes below this one are optim.Termination's converged ones.
 _CONVERGED_CODES = 4

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._results import Result
 from camgeo._validation import as_float_arrays
 from camgeo.lie.se3 import Pose
@@ -169,22 +169,6 @@ def check_correspondences(
     return rays / norms[..., None], points
 
 
-def check_points_and_shape(
-    solver: str, rays_cam: Any, points_world: Any, *, minimum: int, check_finite: bool
-):
-    """The input checks of a non-minimal solver, then the principal frame of the world points.
-
-    Returns unit ``rays (N, 3)``, ``points (N, 3)``, ``frame = (centre, axes, spreads)``
-    of :func:`plane_frame` and the ``shape`` of :func:`shape_of` ("coincident",
-    "collinear", "planar" or "general"); raises as :func:`check_correspondences`.
-    """
-    rays, points = check_correspondences(
-        solver, rays_cam, points_world, minimum=minimum, check_finite=check_finite
-    )
-    frame = plane_frame(points)
-    return rays, points, frame, shape_of(points, frame[2])
-
-
 def tangent_bases(rays: np.ndarray) -> np.ndarray:
     """Two unit vectors orthogonal to each unit ray and to each other, shape (..., N, 2, 3).
 
@@ -232,12 +216,6 @@ def pose_features(rows: np.ndarray, points: np.ndarray) -> np.ndarray:
     return features
 
 
-def theta(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    """The row-major entries of ``[R | t]`` for poses (..., 3, 3) and (..., 3): (..., 12)."""
-    matrix = np.concatenate([rotation, translation[..., None]], axis=-1)
-    return matrix.reshape(rotation.shape[:-2] + (12,))
-
-
 def angular_errors(rays: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
     """Angle (radians) between each unit ray and the direction of its camera-frame point."""
     cross = np.linalg.norm(np.cross(rays, points_cam), axis=-1)
@@ -272,12 +250,17 @@ def plane_frame(points: np.ndarray):
 
     ``axes[2]`` is the normal of the best-fitting plane; ``spreads`` are the
     singular values of the centred points divided by sqrt(N) (RMS extents).
-    The axes form a right-handed frame.
+    The axes form a right-handed frame, with signs that do not depend on the
+    SVD's: ``axes[0]`` and ``axes[1]`` have their largest-magnitude component
+    positive, ``axes[2]`` is their cross product (``cpp/pose/pnp_common.cpp``
+    computes the same frame, and EPnP's control points depend on the signs).
     """
     centre = points.mean(axis=0)
     _, s, vt = np.linalg.svd(points - centre, full_matrices=False)
-    if np.linalg.det(vt) < 0:
-        vt[2] = -vt[2]
+    for j in range(2):
+        if vt[j, np.argmax(np.abs(vt[j]))] < 0:
+            vt[j] = -vt[j]
+    vt[2] = np.cross(vt[0], vt[1])
     return centre, vt, s / np.sqrt(len(points))
 
 
@@ -287,8 +270,6 @@ def plane_frame(points: np.ndarray):
 # target's thickness.
 _COINCIDENT = 1e-12
 _FLAT = 1e-9
-# Unit rays whose components all agree to this are one direction (1e-12 rad apart).
-_SAME_RAY = 1e-12
 
 
 def shape_of(points: np.ndarray, spreads: np.ndarray | None = None) -> str:
@@ -321,61 +302,48 @@ def line_errors(rays: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
     return cross / np.maximum(np.linalg.norm(points_cam, axis=-1), 1e-300)
 
 
-def candidate_result(
-    rays,
-    points,
-    candidates,
-    reason_if_none: str,
-    *,
-    keep_candidates: bool = False,
-    bases: np.ndarray | None = None,
-) -> PnPResult:
-    """Pick among candidate ``(R, t)`` pairs; fail when the best fit puts the points behind.
+# The reason texts of camgeo::PnPStatus (cpp/pose/pnp_solvers.h), by status; "{shape}" and
+# "{behind}", "{n}" are filled in, and the coincident / collinear texts end per solver.
+_STATUS_COINCIDENT, _STATUS_COLLINEAR, _STATUS_BEHIND = 1, 2, 6
+_REASONS = {
+    3: "the world points are coplanar (use ippe or epnp): the DLT needs depth",
+    4: "the world points are not coplanar (use epnp): IPPE needs a plane",
+    5: "every ray has the same direction: the pose is not determined",
+    _STATUS_BEHIND: "{behind} of {n} points lie behind the camera under the best-fitting pose",
+    7: "the DLT system is rank deficient: the pose is not unique",
+    8: "the rays spread over the whole sphere: no image plane sees them all",
+    9: "the rays spread over more than a hemisphere: no image plane sees them all",
+    10: "the plane-to-image homography is degenerate",
+    11: "the corners' image is degenerate (three of them on one line)",
+}
+_SHAPE_ENDINGS = {
+    "epnp": "the pose is not determined",
+    "dlt": "the DLT needs depth",
+    "ippe": "IPPE needs a plane",
+}
 
-    The candidate whose lines fit best (the sine of the angle between each
-    ray's line and its point, blind to the side of the camera) is the
-    algebraic answer; of candidates that fit equally well (to a relative
-    1e-6: a planar target and its mirror image through the camera centre fit
-    the same lines), the one with most points in front. When it puts most
-    points behind the camera, no pose explains the rays with the points in
-    front, and the result says so instead of returning a worse pose that
-    happens to face them. With ``keep_candidates``, every candidate with most
-    points in front is returned too, ranked by RMS angular error (IPPE's two
-    poses). ``bases`` are the rays' :func:`tangent_bases`, when already computed.
+
+def solve_compiled(
+    method: str, rays: np.ndarray, points: np.ndarray, square_length: float = 0.0
+) -> PnPResult:
+    """One call of ``camgeo._core.pose.solve_pnp`` on checked unit rays and points (N, 3).
+
+    ``method`` is "epnp", "ippe", "ippe_square" (the points are its corners) or
+    "dlt"; the status becomes the reason text of the solver, the candidates
+    ``Pose``s (IPPE keeps both as ``candidates``).
     """
-    if not candidates:
-        return PnPResult(None, False, reason_if_none)
-    if float(np.max(np.ptp(rays, axis=0))) <= _SAME_RAY:
-        return PnPResult(
-            None, False, "every ray has the same direction: the pose is not determined"
-        )
-    rotations = np.stack([r for r, _ in candidates])
-    translations = np.stack([t for _, t in candidates])
-    # Coordinates of every point in its ray's frame (b1, b2, ray), for every candidate.
-    if bases is None:
-        bases = tangent_bases(rays)
-    features = pose_features(np.concatenate([bases, rays[:, None, :]], axis=1), points)
-    q = (theta(rotations, translations) @ features.reshape(12, -1)).reshape(-1, 3, len(points))
-    side2 = q[:, 0] ** 2 + q[:, 1] ** 2
-    sine = np.sqrt(side2 / np.maximum(side2 + q[:, 2] ** 2, 1e-300))
-    angle = np.arctan2(np.sqrt(side2), q[:, 2])
-    line_rms = np.sqrt(np.mean(sine * sine, axis=1))
-    angle_rms = np.sqrt(np.mean(angle * angle, axis=1))
-    front = np.mean(q[:, 2] > 0, axis=1)
-    tied = np.flatnonzero(line_rms <= line_rms.min() * (1.0 + 1e-6) + 1e-15)
-    best = int(tied[np.argmax(front[tied])])
-    if front[best] <= 0.5:
-        behind = round((1.0 - front[best]) * len(points))
-        return PnPResult(
-            None,
-            False,
-            f"{behind} of {len(points)} points lie behind the camera under the best-fitting pose",
-        )
-    if not keep_candidates:
-        return PnPResult(
-            make_pose(rotations[best], translations[best]), True, "", float(angle_rms[best])
-        )
-    order = [int(i) for i in np.argsort(angle_rms, kind="stable") if front[i] > 0.5]
-    poses = tuple(make_pose(rotations[i], translations[i]) for i in order)
-    errors = tuple(float(angle_rms[i]) for i in order)
+    status, count, rotations, translations, errors = _compiled.core("pose").solve_pnp(
+        method, np.ascontiguousarray(rays), np.ascontiguousarray(points), float(square_length)
+    )
+    if status:
+        if status in (_STATUS_COINCIDENT, _STATUS_COLLINEAR):
+            shape = "coincident" if status == _STATUS_COINCIDENT else "collinear"
+            reason = f"the world points are {shape}: {_SHAPE_ENDINGS[method]}"
+        else:
+            reason = _REASONS[status].format(behind=count, n=len(points))
+        return PnPResult(None, False, reason)
+    if not method.startswith("ippe"):
+        return PnPResult(make_pose(rotations[0], translations[0]), True, "", float(errors[0]))
+    poses = tuple(make_pose(r, t) for r, t in zip(rotations, translations, strict=True))
+    errors = tuple(float(e) for e in errors)
     return PnPResult(poses[0], True, "", errors[0], poses, errors)

@@ -16,21 +16,14 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from camgeo.pose.solvers._common import (
     PnPResult,
-    candidate_result,
-    check_points_and_shape,
+    check_correspondences,
     shared_parameters,
-    tangent_bases,
+    solve_compiled,
 )
 
 __all__ = ["dlt"]
-
-# Second-smallest over largest singular value of the normalized system below which the
-# null space is not one-dimensional (a family of solutions): sqrt(eps) for float64.
-_RANK_TOL = 1.5e-8
 
 
 @shared_parameters
@@ -64,29 +57,7 @@ def dlt(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPRe
     >>> result.success, bool(result.cam_from_world.rotation_angle_to(cam_from_world) < 1e-10)
     (True, True)
     """
-    rays, points, _, shape = check_points_and_shape(
+    rays, points = check_correspondences(
         "dlt", rays_cam, points_world, minimum=6, check_finite=check_finite
     )
-    if shape != "general":
-        what = "coplanar (use ippe or epnp)" if shape == "planar" else shape
-        return PnPResult(None, False, f"the world points are {what}: the DLT needs depth")
-    centre = points.mean(axis=0)
-    scale = np.sqrt(3.0) / np.sqrt(np.mean(np.sum((points - centre) ** 2, axis=1)))
-    homogeneous = np.hstack([(points - centre) * scale, np.ones((len(points), 1))])  # (N, 4)
-    bases = tangent_bases(rays)  # (N, 2, 3)
-    system = (bases[:, :, :, None] * homogeneous[:, None, None, :]).reshape(2 * len(points), 12)
-    r_factor = np.linalg.qr(system, mode="r")
-    _, singular, vt = np.linalg.svd(r_factor)
-    if singular[-2] <= _RANK_TOL * singular[0]:
-        return PnPResult(None, False, "the DLT system is rank deficient: the pose is not unique")
-    normalized = vt[-1].reshape(3, 4)
-    # Undo the normalization: P = P_n @ [[s I, -s c], [0, 1]].
-    projection = np.hstack(
-        [normalized[:, :3] * scale, normalized[:, 3:] - scale * normalized[:, :3] @ centre[:, None]]
-    )
-    if np.linalg.det(projection[:, :3]) < 0:
-        projection = -projection
-    u, s, vt3 = np.linalg.svd(projection[:, :3])
-    rotation = u @ vt3
-    translation = projection[:, 3] / np.mean(s)
-    return candidate_result(rays, points, [(rotation, translation)], "no pose", bases=bases)
+    return solve_compiled("dlt", rays, points)

@@ -22,13 +22,11 @@ import numpy as np
 
 from camgeo import _backend
 from camgeo._validation import as_float_arrays, check_positive
-from camgeo.homogeneous import homography_dlt
 from camgeo.pose.solvers._common import (
     PnPResult,
-    candidate_result,
     check_correspondences,
-    check_points_and_shape,
     shared_parameters,
+    solve_compiled,
 )
 
 __all__ = ["ippe", "ippe_square", "square_corners"]
@@ -70,23 +68,10 @@ def ippe(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPR
     >>> len(result.candidates), error < 1e-10
     (2, True)
     """
-    rays, points, (centre, axes, spreads), shape = check_points_and_shape(
+    rays, points = check_correspondences(
         "ippe", rays_cam, points_world, minimum=4, check_finite=check_finite
     )
-    if shape != "planar":
-        what = "not coplanar (use epnp)" if shape == "general" else shape
-        return PnPResult(None, False, f"the world points are {what}: IPPE needs a plane")
-    # plane_from_world: p_plane = axes @ (p_world - centre); the plane is z = 0.
-    plane_xy = (points - centre) @ axes[:2].T
-    virtual, reason = _virtual_camera(rays)
-    if reason:
-        return PnPResult(None, False, reason)
-    rays_v = rays @ virtual.T
-    normalized = rays_v[:, :2] / rays_v[:, 2:]
-    homography, valid = homography_dlt(plane_xy, normalized, check_finite=False)
-    if not bool(valid):
-        return PnPResult(None, False, "the plane-to-image homography is degenerate")
-    return _finish(rays, points, rays_v, virtual, np.asarray(homography), plane_xy, centre, axes)
+    return solve_compiled("ippe", rays, points)
 
 
 def square_corners(square_length: float) -> np.ndarray:
@@ -145,114 +130,4 @@ def ippe_square(rays_cam: Any, square_length: float, *, check_finite: bool = Tru
     if rays_raw.shape[0] != 4:
         raise ValueError(f"ippe_square needs exactly 4 correspondences; got {rays_raw.shape[0]}")
     rays, points = check_correspondences("ippe_square", rays_raw, corners, check_finite=False)
-    virtual, reason = _virtual_camera(rays)
-    if reason:
-        return PnPResult(None, False, reason)
-    rays_v = rays @ virtual.T
-    normalized = rays_v[:, :2] / rays_v[:, 2:]
-    homography = _square_homography(normalized, float(square_length))
-    if homography is None:
-        return PnPResult(
-            None, False, "the corners' image is degenerate (three of them on one line)"
-        )
-    return _finish(rays, points, rays_v, virtual, homography, points[:, :2], np.zeros(3), np.eye(3))
-
-
-# Helpers ------------------------------------------------------------------------------------
-
-
-def _virtual_camera(rays: np.ndarray):
-    """The rotation ``virtual_from_cam`` whose optical axis is the mean ray, or a reason."""
-    mean = rays.mean(axis=0)
-    length = np.linalg.norm(mean)
-    if length < 1e-9:
-        return None, "the rays spread over the whole sphere: no image plane sees them all"
-    axis = mean / length
-    if np.min(rays @ axis) <= 1e-9:
-        return None, "the rays spread over more than a hemisphere: no image plane sees them all"
-    return _rotation_to_axis(axis).T, ""
-
-
-def _rotation_to_axis(direction: np.ndarray) -> np.ndarray:
-    """The rotation that takes the optical axis (0, 0, 1) to a unit ``direction``, shortest arc.
-
-    Rodrigues with axis ``e_z x d`` and ``cos = d_z``, written so that it is
-    exact at ``d = e_z`` and continuous elsewhere except at ``d = -e_z``
-    (which the callers exclude: it is where ``1 + d_z`` vanishes).
-    """
-    x, y, z = direction
-    k = 1.0 / (1.0 + z)
-    return np.array(
-        [
-            [1.0 - k * x * x, -k * x * y, x],
-            [-k * x * y, 1.0 - k * y * y, y],
-            [-x, -y, z],
-        ]
-    )
-
-
-def _finish(rays, points, rays_v, virtual, homography, plane_xy, centre, axes) -> PnPResult:
-    """IPPE's two rotations from the homography at the plane origin, their translations, ranked."""
-    h = homography / homography[2, 2]
-    v = h[:2, 2]
-    jac = h[:2, :2] - np.outer(v, h[2, :2])
-    rotation_v = _rotation_to_axis(np.append(v, 1.0) / np.sqrt(1.0 + v @ v))
-    b_matrix = np.hstack([np.eye(2), -v[:, None]]) @ rotation_v[:, :2]
-    a_matrix = np.linalg.solve(b_matrix, jac)
-    gamma = np.linalg.svd(a_matrix, compute_uv=False)[0]
-    if not gamma > 0:
-        return PnPResult(None, False, "the plane-to-image homography is degenerate")
-    r22 = a_matrix / gamma
-    rest = np.eye(2) - r22.T @ r22
-    b = np.array([np.sqrt(max(rest[0, 0], 0.0)), np.sqrt(max(rest[1, 1], 0.0))])
-    if rest[0, 1] < 0:
-        b[1] = -b[1]
-    # Least squares on the rays' lines: t = -(sum P_i)^-1 sum P_i R x_i, P_i = I - y_i y_i^T.
-    projector_sum = len(rays_v) * np.eye(3) - rays_v.T @ rays_v
-    plane_points = np.hstack([plane_xy, np.zeros((len(plane_xy), 1))])
-    candidates = []
-    for sign in (1.0, -1.0):
-        col1 = np.append(r22[:, 0], sign * b[0])
-        col2 = np.append(r22[:, 1], sign * b[1])
-        rotation_plane = rotation_v @ np.column_stack([col1, col2, np.cross(col1, col2)])
-        rotated = plane_points @ rotation_plane.T
-        along = np.sum(rotated * rays_v, axis=1)
-        rhs = rotated.sum(axis=0) - rays_v.T @ along
-        translation_v = -np.linalg.solve(projector_sum, rhs)
-        # cam_from_world = cam_from_virtual @ virtual_from_plane @ plane_from_world.
-        rotation = virtual.T @ rotation_plane @ axes
-        translation = virtual.T @ translation_v - rotation @ centre
-        candidates.append((rotation, translation))
-    return candidate_result(rays, points, candidates, "no candidate pose", keep_candidates=True)
-
-
-def _square_homography(corners_px: np.ndarray, side: float):
-    """Closed-form homography from the square of :func:`square_corners` to four image points.
-
-    Heckbert's unit-square-to-quadrilateral map ("Fundamentals of Texture
-    Mapping and Image Warping", 1989, sec. 2.2.3) composed with the
-    similarity from the marker square to the unit square. None when three
-    image points are collinear.
-    """
-    (x0, y0), (x1, y1), (x2, y2), (x3, y3) = corners_px
-    sx, sy = x0 - x1 + x2 - x3, y0 - y1 + y2 - y3
-    dx1, dx2, dy1, dy2 = x1 - x2, x3 - x2, y1 - y2, y3 - y2
-    den = dx1 * dy2 - dx2 * dy1
-    scale = max(np.abs(corners_px).max(), 1.0) ** 2
-    if abs(den) <= 1e-12 * scale:
-        return None
-    g = (sx * dy2 - dx2 * sy) / den
-    h = (dx1 * sy - sx * dy1) / den
-    unit = np.array(
-        [
-            [x1 - x0 + g * x1, x3 - x0 + h * x3, x0],
-            [y1 - y0 + g * y1, y3 - y0 + h * y3, y0],
-            [g, h, 1.0],
-        ]
-    )
-    # Marker (x, y) -> unit square (u, v): u = x / s + 1/2, v = -y / s + 1/2.
-    to_unit = np.array([[1.0 / side, 0.0, 0.5], [0.0, -1.0 / side, 0.5], [0.0, 0.0, 1.0]])
-    homography = unit @ to_unit
-    if abs(np.linalg.det(homography)) <= 1e-12 * np.abs(homography).max() ** 3:
-        return None
-    return homography
+    return solve_compiled("ippe_square", rays, points, float(square_length))

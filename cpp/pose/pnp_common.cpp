@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <array>
-#include <numeric>
 
 namespace camgeo {
 
@@ -83,6 +82,8 @@ PnPSolution pick_candidate(const double* rays, const double* points, std::int64_
   Eigen::Vector3d high = Eigen::Vector3d::Constant(-INFINITY);
   std::array<double, kMaxCandidates> sine2{}, angle2{};
   std::array<std::int64_t, kMaxCandidates> front{};
+  // The lines' fit and the sides of every candidate first; the angles (atan2, the costly
+  // part) then only of the candidates returned.
   for (std::int64_t i = 0; i < n; ++i) {
     const Eigen::Vector3d ray = unit_ray(rays, i);
     low = low.cwiseMin(ray);
@@ -95,8 +96,6 @@ PnPSolution pick_candidate(const double* rays, const double* points, std::int64_
       const double side2 = ray.cross(p).squaredNorm();
       const double along = ray.dot(p);
       sine2[c] += side2 / std::max(side2 + along * along, 1e-300);
-      const double angle = std::atan2(std::sqrt(side2), along);
-      angle2[c] += angle * angle;
       front[c] += along > 0;
     }
   }
@@ -109,7 +108,6 @@ PnPSolution pick_candidate(const double* rays, const double* points, std::int64_
   double best_line = INFINITY;
   for (int c = 0; c < num; ++c) {
     line_rms[c] = std::sqrt(sine2[c] / count);
-    angle_rms[c] = std::sqrt(angle2[c] / count);
     front_share[c] = static_cast<double>(front[c]) / count;
     best_line = std::min(best_line, line_rms[c]);
   }
@@ -127,16 +125,26 @@ PnPSolution pick_candidate(const double* rays, const double* points, std::int64_
   std::array<int, kMaxCandidates> order{};
   int kept = 0;
   if (keep_candidates) {
-    std::iota(order.begin(), order.begin() + num, 0);
-    std::stable_sort(order.begin(), order.begin() + num,
-                     [&](int a, int b) { return angle_rms[a] < angle_rms[b]; });
-    for (int k = 0; k < num; ++k)
-      if (front_share[order[k]] > 0.5) order[kept++] = order[k];
-    kept = std::min(kept, 2);
+    for (int c = 0; c < num; ++c)
+      if (front_share[c] > 0.5) order[kept++] = c;
   } else {
-    order[0] = best;
-    kept = 1;
+    order[kept++] = best;
   }
+  for (std::int64_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d ray = unit_ray(rays, i);
+    const Eigen::Vector3d x = point_at(points, i);
+    for (int k = 0; k < kept; ++k) {
+      const Candidate& c = candidates[order[k]];
+      const Eigen::Vector3d p = c.rotation * x + c.translation;
+      const double angle = std::atan2(std::sqrt(ray.cross(p).squaredNorm()), ray.dot(p));
+      angle2[order[k]] += angle * angle;
+    }
+  }
+  for (int k = 0; k < kept; ++k) angle_rms[order[k]] = std::sqrt(angle2[order[k]] / count);
+  // By RMS angular error, ties in the candidates' order (a stable sort).
+  std::stable_sort(order.begin(), order.begin() + kept,
+                   [&](int a, int b) { return angle_rms[a] < angle_rms[b]; });
+  kept = std::min(kept, 2);
   out.num_candidates = kept;
   for (int k = 0; k < kept; ++k) {
     const Candidate& c = candidates[order[k]];

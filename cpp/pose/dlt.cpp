@@ -21,19 +21,8 @@ constexpr double kRankTol = 1.5e-8;
 PnPSolution dlt(const double* rays, const double* points, std::int64_t n) {
   PnPSolution out;
   const PlaneFrame frame = plane_frame(points, n);
-  switch (shape_of(points, n, frame)) {
-    case PointShape::kCoincident:
-      out.status = PnPStatus::kCoincidentPoints;
-      return out;
-    case PointShape::kCollinear:
-      out.status = PnPStatus::kCollinearPoints;
-      return out;
-    case PointShape::kPlanar:
-      out.status = PnPStatus::kCoplanarPoints;
-      return out;
-    case PointShape::kGeneral:
-      break;
-  }
+  out.status = pnp::shape_status(shape_of(points, n, frame), false, true);
+  if (out.status != PnPStatus::kOk) return out;
   const Eigen::Vector3d& centre = frame.centre;
   double spread2 = 0.0;
   for (std::int64_t i = 0; i < n; ++i)

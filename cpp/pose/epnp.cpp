@@ -205,11 +205,8 @@ PnPSolution epnp(const double* rays, const double* points, std::int64_t n) {
   const PlaneFrame frame = plane_frame(points, n);
   const PointShape shape = shape_of(points, n, frame);
   PnPSolution out;
-  if (shape == PointShape::kCoincident || shape == PointShape::kCollinear) {
-    out.status = shape == PointShape::kCoincident ? PnPStatus::kCoincidentPoints
-                                                  : PnPStatus::kCollinearPoints;
-    return out;
-  }
+  out.status = pnp::shape_status(shape, true, true);
+  if (out.status != PnPStatus::kOk) return out;
   if (shape == PointShape::kPlanar) return solve<3>(rays, points, n, frame);
   return solve<4>(rays, points, n, frame);
 }

@@ -214,19 +214,8 @@ PnPSolution finish(const double* rays, const double* points, std::int64_t n,
 PnPSolution ippe(const double* rays, const double* points, std::int64_t n) {
   PnPSolution out;
   const PlaneFrame frame = plane_frame(points, n);
-  switch (shape_of(points, n, frame)) {
-    case PointShape::kCoincident:
-      out.status = PnPStatus::kCoincidentPoints;
-      return out;
-    case PointShape::kCollinear:
-      out.status = PnPStatus::kCollinearPoints;
-      return out;
-    case PointShape::kGeneral:
-      out.status = PnPStatus::kNotCoplanar;
-      return out;
-    case PointShape::kPlanar:
-      break;
-  }
+  out.status = pnp::shape_status(shape_of(points, n, frame), true, false);
+  if (out.status != PnPStatus::kOk) return out;
   Eigen::Matrix3d virt;
   out.status = virtual_camera(rays, n, &virt);
   if (out.status != PnPStatus::kOk) return out;

@@ -67,6 +67,20 @@ PointShape shape_of(const double* points, std::int64_t n, const PlaneFrame& fram
 
 namespace pnp {
 
+PnPStatus shape_status(PointShape shape, bool planar, bool general) {
+  switch (shape) {
+    case PointShape::kCoincident:
+      return PnPStatus::kCoincidentPoints;
+    case PointShape::kCollinear:
+      return PnPStatus::kCollinearPoints;
+    case PointShape::kPlanar:
+      return planar ? PnPStatus::kOk : PnPStatus::kCoplanarPoints;
+    case PointShape::kGeneral:
+      break;
+  }
+  return general ? PnPStatus::kOk : PnPStatus::kNotCoplanar;
+}
+
 Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& m) {
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d u = svd.matrixU();

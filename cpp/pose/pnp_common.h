@@ -44,6 +44,10 @@ constexpr int kMaxCandidates = 8;
 PnPSolution pick_candidate(const double* rays, const double* points, std::int64_t n,
                            const Candidate* candidates, int num, bool keep_candidates);
 
+// The status of a point shape that a solver cannot take (kOk for one it can): `planar` and
+// `general` say which it takes.
+PnPStatus shape_status(PointShape shape, bool planar, bool general);
+
 // The rotation R maximizing trace(R^T m) (Kabsch): U diag(1, 1, det) V^T.
 Eigen::Matrix3d nearest_rotation(const Eigen::Matrix3d& m);
 

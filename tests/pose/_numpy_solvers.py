@@ -13,8 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
-from camgeo._validation import as_float_arrays
 from camgeo.homogeneous import homography_dlt
 from camgeo.pose.solvers._common import (
     PnPResult,
@@ -25,7 +23,7 @@ from camgeo.pose.solvers._common import (
     shape_of,
     tangent_bases,
 )
-from camgeo.pose.solvers._ippe import square_corners
+from camgeo.pose.solvers._ippe import check_square
 
 _SAME_RAY = 1e-12
 _GAUSS_NEWTON_STEPS = 10
@@ -242,13 +240,7 @@ def ippe(rays_cam: Any, points_world: Any, *, check_finite: bool = True) -> PnPR
 
 def ippe_square(rays_cam: Any, square_length: float, *, check_finite: bool = True) -> PnPResult:
     """IPPE of a square marker: what camgeo.pose.ippe_square returns."""
-    corners = square_corners(square_length)
-    _, (rays_raw,), _ = as_float_arrays(
-        {"rays_cam": (rays_cam, "(N, 3)")}, check_finite=check_finite, xp=_backend.numpy_xp
-    )
-    if rays_raw.shape[0] != 4:
-        raise ValueError(f"ippe_square needs exactly 4 correspondences; got {rays_raw.shape[0]}")
-    rays, points = check_correspondences("ippe_square", rays_raw, corners, check_finite=False)
+    rays, points = check_square(rays_cam, square_length, check_finite=check_finite)
     virtual, reason = _virtual_camera(rays)
     if reason:
         return PnPResult(None, False, reason)

@@ -9,6 +9,8 @@ Geometry*, 2nd ed., sec. 7.1) on calibrated rays; it minimizes an algebraic erro
 Preconditions: n >= 6 points not on one plane; ``success=False`` for coplanar, collinear
 or coincident points, a rank-deficient system, or a fit behind the camera.
 
+Computed in C++ (``cpp/pose/dlt.cpp``), one call.
+
 See docs/solvers.md, "DLT".
 """
 

@@ -10,6 +10,8 @@ the betas.
 Preconditions: n >= 4, the world points neither coincident nor collinear (else
 ``success=False``); planar targets are detected and use three control points.
 
+Computed in C++ (``cpp/pose/epnp.cpp``), one call.
+
 See docs/solvers.md, "EPnP".
 """
 

@@ -5,7 +5,8 @@ rays in the camera frame; ``(R, t)`` is returned as ``cam_from_world``. Both pos
 flip ambiguity are returned, ranked by RMS angular error.
 
 Method: T. Collins and A. Bartoli, "Infinitesimal Plane-Based Pose Estimation", IJCV
-109(3), 2014, in a virtual camera whose axis is the mean ray (fisheye rays work).
+109(3), 2014, in a virtual camera whose axis is the mean ray (fisheye rays work), in C++
+(``cpp/pose/ippe.cpp``).
 
 Preconditions: at least 4 coplanar, non-collinear points (else ``success=False``); every
 ray within 90 degrees of the mean ray. ``ippe_square`` takes a square marker's corners
@@ -123,11 +124,16 @@ def ippe_square(rays_cam: Any, square_length: float, *, check_finite: bool = Tru
     >>> bool(result.cam_from_world.translation_distance_to(cam_from_marker) < 1e-12)
     True
     """
+    rays, points = check_square(rays_cam, square_length, check_finite=check_finite)
+    return solve_compiled("ippe_square", rays, points, float(square_length))
+
+
+def check_square(rays_cam: Any, square_length: float, *, check_finite: bool):
+    """The input checks of :func:`ippe_square`: unit rays (4, 3) and the corners (4, 3)."""
     corners = square_corners(square_length)
     _, (rays_raw,), _ = as_float_arrays(
         {"rays_cam": (rays_cam, "(N, 3)")}, check_finite=check_finite, xp=_backend.numpy_xp
     )
     if rays_raw.shape[0] != 4:
         raise ValueError(f"ippe_square needs exactly 4 correspondences; got {rays_raw.shape[0]}")
-    rays, points = check_correspondences("ippe_square", rays_raw, corners, check_finite=False)
-    return solve_compiled("ippe_square", rays, points, float(square_length))
+    return check_correspondences("ippe_square", rays_raw, corners, check_finite=False)

@@ -6,6 +6,7 @@
 #include "common/ndarray.h"
 #include "camera/lens.h"
 #include "common/small_arrays.h"
+#include "pose/find_pose.h"
 #include "pose/p3p.h"
 #include "pose/pnp_solvers.h"
 #include "pose/refine_pose.h"
@@ -122,6 +123,61 @@ void bind_pose(nb::module_& m) {
         "(status, count, rotations (k, 3, 3), translations (k, 3), rms errors (k,)) of the k\n"
         "candidates, best first, cam_from_world; status 0 when a pose was found, else the\n"
         "camgeo::PnPStatus of the failure and count the number its reason needs.");
+  m.def(
+      "find_camera_pose",
+      [](int kind, Vector params, Vector extras, CF64 points, CF64 pixels, CF64 rays,
+         CBool valid, int method, double threshold, double confidence,
+         std::int64_t max_iterations, bool refine, int loss, double square_length,
+         std::uint64_t seed, Bool ransac_mask, Bool inlier_mask) {
+        const Lens lens = make_lens(kind, params, extras);
+        const auto n = static_cast<std::int64_t>(points.shape(0));
+        FindPoseOptions options;
+        options.method = static_cast<PoseMethod>(method);
+        options.threshold = threshold;
+        options.confidence = confidence;
+        options.max_iterations = max_iterations;
+        options.refine = refine;
+        options.loss = static_cast<LossKind>(loss);
+        options.square_length = square_length;
+        options.seed = seed;
+        FindPoseReport r;
+        {
+          nb::gil_scoped_release release;
+          r = find_pose(lens, points.data(), pixels.data(), rays.data(), valid.data(), n,
+                        options);
+          for (std::int64_t i = 0; i < n; ++i) {
+            inlier_mask.data()[i] = r.inlier_mask[i];
+            ransac_mask.data()[i] = r.ran_ransac && r.ransac.mask[i];
+          }
+        }
+        const auto& q = r.ransac;
+        nb::object ransac = nb::none();
+        if (r.ran_ransac) {
+          ransac = nb::make_tuple(q.found, new_array({3, 3}, q.model.rotation),
+                                  new_array({3}, q.model.translation), q.num_inliers, q.score,
+                                  q.raw_inliers, q.drawn, q.num_models, q.num_degenerate,
+                                  q.num_rejected, q.num_lo, q.exhaustive, q.needed);
+        }
+        const auto k = static_cast<std::size_t>(r.num_poses);
+        std::vector<double> rotations(9 * k), translations(3 * k), covariances(36 * k);
+        for (std::size_t j = 0; j < k; ++j) {
+          std::copy(r.poses[j].rotation, r.poses[j].rotation + 9, rotations.data() + 9 * j);
+          std::copy(r.poses[j].translation, r.poses[j].translation + 3,
+                    translations.data() + 3 * j);
+          std::copy(r.covariances[j], r.covariances[j] + 36, covariances.data() + 36 * j);
+        }
+        return nb::make_tuple(
+            static_cast<int>(r.failure), r.count, static_cast<int>(r.solver_status),
+            static_cast<int>(r.used), r.planar, ransac, new_array({k, 3, 3}, rotations.data()),
+            new_array({k, 3}, translations.data()), new_array({k}, r.errors),
+            new_array({k, 6, 6}, covariances.data()), r.rms_error, r.log10_nfa);
+      },
+      "find_camera_pose on N correspondences of one camera (pose/find_pose.h): the lens\n"
+      "(kind, params, extras), points (N, 3), pixels (N, 2), unit rays (N, 3) and valid (N,),\n"
+      "the method code, threshold, confidence, most iterations, refine, the loss code, the\n"
+      "square's side and a seed; fills ransac_mask and inlier_mask (N,). Returns (failure,\n"
+      "count, solver_status, used, planar, ransac report or None, rotations (K, 3, 3),\n"
+      "translations (K, 3), errors (K,), covariances (K, 6, 6), rms_error, log10_nfa).");
 }
 
 }  // namespace camgeo

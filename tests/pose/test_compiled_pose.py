@@ -8,6 +8,8 @@ and the same errors.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -16,9 +18,9 @@ from camgeo.camera import Camera
 from camgeo.camera._lens import lens_spec
 from camgeo.lie.se3 import Pose
 from camgeo.optim.losses import LOSSES
-from camgeo.pose import refine
+from camgeo.pose import find_camera_pose, refine
 from camgeo.pose.refine import refine_camera_pose
-from camgeo.testing import make_scene
+from camgeo.testing import make_pnp_problem, make_scene
 from camgeo.testing.cameras import example_pinhole_lens, random_fisheye_model, random_pinhole_model
 
 
@@ -139,6 +141,173 @@ def test_bad_options_raise_as_the_generic_path(kwargs):
     def raised():
         with pytest.raises((ValueError, TypeError)) as info:
             refine_camera_pose(points, pixels, model, start, **kwargs)
+        return type(info.value), str(info.value)
+
+    fast = raised()
+    with _compiled.references():
+        assert raised() == fast
+
+
+# find_camera_pose ---------------------------------------------------------------------------
+
+
+def _words(reason: str) -> str:
+    """A reason with its numbers masked: a search's counts differ between the two loops."""
+    return re.sub(r"[-+]?\d[\d.]*(e[-+]?\d+)?", "#", reason)
+
+
+def _same_pose_result(fast, slow, tol=1e-7):
+    assert fast.success == slow.success, (fast.reason, slow.reason)
+    assert _words(fast.reason) == _words(slow.reason)
+    assert fast.method == slow.method
+    np.testing.assert_array_equal(fast.inlier_mask, slow.inlier_mask)
+    if not fast.success:
+        return
+    for a, b in [(fast.cam_from_world, slow.cam_from_world)] + list(
+        zip(fast.candidates, slow.candidates, strict=True)
+    ):
+        np.testing.assert_allclose(a.rotation, b.rotation, atol=tol)
+        np.testing.assert_allclose(a.translation, b.translation, atol=tol * 10)
+    np.testing.assert_allclose(fast.rms_error_px, slow.rms_error_px, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        fast.candidate_errors_px, slow.candidate_errors_px, rtol=1e-6, atol=1e-9
+    )
+    if fast.ransac is None:  # one test, the same on both paths
+        np.testing.assert_allclose(fast.log10_nfa, slow.log10_nfa, rtol=1e-9, atol=1e-9)
+        assert fast.confidence == slow.confidence == 1.0
+    else:  # the searches test different numbers of hypotheses (one at a time, or batches)
+        assert fast.log10_nfa <= -2 and slow.log10_nfa <= -2
+        assert fast.confidence >= 0.9999 and slow.confidence >= 0.9999
+    finite = np.isfinite(slow.covariance)
+    np.testing.assert_array_equal(np.isfinite(fast.covariance), finite)
+    np.testing.assert_allclose(
+        fast.covariance[finite], slow.covariance[finite], rtol=1e-5, atol=1e-12
+    )
+    assert (fast.ransac is None) == (slow.ransac is None)
+    if fast.ransac is not None:
+        assert fast.ransac.success and slow.ransac.success
+    assert fast.camera.image_size == slow.camera.image_size
+
+
+def _both(*args, **kwargs):
+    fast = find_camera_pose(*args, **kwargs)
+    slow = _generic(find_camera_pose, *args, **kwargs)
+    return fast, slow
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_find_camera_pose_matches_the_generic_path(seed):
+    rng = np.random.default_rng(seed)
+    num_points = int(rng.choice([6, 12, 40, 150, 600]))
+    outliers = float(rng.choice([0.0, 0.0, 0.3, 0.6]))
+    degeneracy = "planar" if seed % 4 == 3 else "none"
+    problem = make_pnp_problem(
+        seed, num_points=num_points, outlier_ratio=outliers, degeneracy=degeneracy
+    )
+    method = ("auto", "p3p_ransac", "auto", "epnp" if degeneracy == "none" else "ippe")[seed % 4]
+    if method not in ("auto", "p3p_ransac") and outliers:
+        method = "auto"
+    loss = ("linear", "huber", "cauchy")[seed % 3]
+    fast, slow = _both(
+        problem.points_world,
+        problem.pixels,
+        problem.camera,
+        method=method,
+        loss=loss,
+        rng=seed,
+        threshold_px=3.0,
+    )
+    _same_pose_result(fast, slow)
+
+
+def _degenerate_cases():
+    """(name, points, pixels, camera, kwargs) of inputs the pipeline must fail on, or pass."""
+    model = example_pinhole_lens(5)[0]
+    rng = np.random.default_rng(5)
+    problem = make_pnp_problem(5, num_points=30)
+    points, pixels, camera = problem.points_world, problem.pixels, problem.camera
+    line = np.outer(np.linspace(-1, 1, 10), [1.0, 0.5, 0.2]) + [0, 0, 5]
+    one = np.tile([[0.1, 0.2, 5.0]], (10, 1))
+    repeated = np.repeat(points[:3], 4, axis=0)
+    noise = rng.uniform([0, 0], [640, 480], (30, 2))
+    behind = points.copy()
+    behind[:, 2] *= -1
+    far = np.asarray(model.project(problem.cam_from_world.apply(points))[0]).copy()
+    far[0] = [1e7, 1e7]  # beyond the lens's valid disc
+    square = np.array([[-1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [1.0, -1.0, 0.0], [-1.0, -1.0, 0.0]])
+    pose = Pose.exp([0.1, -0.1, 6.0, 0.2, -0.1, 0.05])
+    square_px = np.asarray(model.project(pose.apply(square))[0])
+    return [
+        ("collinear", line, pixels[:10], camera, {}),
+        ("coincident", one, pixels[:10], camera, {}),
+        ("repeated", repeated, pixels[:12], camera, {}),
+        ("noise", points, noise, camera, {}),
+        ("noise-epnp", points, noise, camera, dict(method="epnp")),
+        ("behind", behind, pixels, camera, dict(method="epnp")),
+        ("unprojectable-epnp", points, far, model, dict(method="epnp")),
+        ("unprojectable-auto", points, far, model, {}),
+        (
+            "few-iterations",
+            points,
+            np.where(np.arange(30)[:, None] < 20, noise, pixels),
+            camera,
+            dict(max_iterations=3),
+        ),
+        ("no-refine", points, pixels, camera, dict(refine=False)),
+        ("dlt", points, pixels, camera, dict(method="dlt")),
+        ("ippe-general", points, pixels, camera, dict(method="ippe")),
+        ("ippe-square", square, square_px, model, dict(method="ippe_square", square_length=2.0)),
+        ("tight", points, pixels, camera, dict(threshold_px=0.05)),
+    ]
+
+
+_CASE_NAMES = [
+    "collinear",
+    "coincident",
+    "repeated",
+    "noise",
+    "noise-epnp",
+    "behind",
+    "unprojectable-epnp",
+    "unprojectable-auto",
+    "few-iterations",
+    "no-refine",
+    "dlt",
+    "ippe-general",
+    "ippe-square",
+    "tight",
+]
+
+
+def test_the_case_names_are_the_cases():
+    assert [case[0] for case in _degenerate_cases()] == _CASE_NAMES
+
+
+# By name: cameras built at collection would live until the interpreter's exit.
+@pytest.mark.parametrize("name", _CASE_NAMES)
+def test_degenerate_and_edge_cases_match_the_generic_path(name):
+    _, points, pixels, camera, kwargs = dict((c[0], c) for c in _degenerate_cases())[name]
+    fast, slow = _both(points, pixels, camera, rng=1, **kwargs)
+    _same_pose_result(fast, slow)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(method="nope"),
+        dict(threshold_px=0.0),
+        dict(confidence=1.0),
+        dict(method="ippe_square"),
+        dict(max_iterations=0),
+        dict(loss="nope"),
+    ],
+)
+def test_bad_arguments_raise_as_the_generic_path(kwargs):
+    problem = make_pnp_problem(2, num_points=20, outlier_ratio=0.3)
+
+    def raised():
+        with pytest.raises((ValueError, TypeError)) as info:
+            find_camera_pose(problem.points_world, problem.pixels, problem.camera, rng=0, **kwargs)
         return type(info.value), str(info.value)
 
     fast = raised()

@@ -10,28 +10,38 @@ See docs/solvers.md, "find_camera_pose, the pipeline" (what ``method="auto"`` do
 
 from __future__ import annotations
 
+import random
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from camgeo import _backend
+from camgeo._compiled import fast
 from camgeo._results import Result
 from camgeo._validation import (
     as_float_arrays,
+    as_rng,
     check_choice,
     check_finite_params,
     check_open_interval,
     check_positive,
 )
+from camgeo.camera._lens import lens_spec
 from camgeo.camera.camera import Camera
 from camgeo.camera.model import CameraModel
 from camgeo.lie.se3 import Pose
 from camgeo.pose.estimators import AbsolutePoseEstimator
-from camgeo.pose.refine import refine_camera_pose
+from camgeo.pose.refine import LOSS_CODES, refine_camera_pose
 from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
-from camgeo.pose.solvers._common import plane_frame, shape_of
-from camgeo.robust._ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
+from camgeo.pose.solvers._common import plane_frame, shape_of, solver_reason
+from camgeo.robust._ransac import (
+    ESTIMATOR_MAX_LOG10_NFA,
+    RansacResult,
+    SearchOutcome,
+    _log10_nfa,
+    ransac,
+)
 
 __all__ = ["CameraPoseResult", "find_camera_pose", "METHODS"]
 
@@ -206,6 +216,23 @@ def find_camera_pose(
     points, pixels = _correspondences(points_world, pixels, model, method, check_finite)
     if method == "ippe_square":
         square_length = _square_length(square_length, len(points))
+    compiled = _compiled_find(
+        points,
+        pixels,
+        model,
+        image_size,
+        method,
+        threshold_px,
+        confidence,
+        max_iterations,
+        refine,
+        loss,
+        square_length,
+        rng,
+        check_finite,
+    )
+    if compiled is not None:
+        return compiled
     problem = _problem(points, pixels, model, threshold_px, method, check_finite)
     if isinstance(problem, str):
         return _failure(len(points), problem, method)
@@ -520,3 +547,190 @@ def _rms(errors: np.ndarray) -> float:
 def _closer(pose, first, second) -> bool:
     """True when ``pose`` is closer (in rotation) to ``first`` than to ``second``."""
     return float(pose.rotation_angle_to(first)) <= float(pose.rotation_angle_to(second))
+
+
+# The compiled pipeline ------------------------------------------------------------------
+
+# The method codes of camgeo._core.pose.find_camera_pose (pose/find_pose.h's PoseMethod).
+_METHOD_CODES = {name: k for k, name in enumerate(METHODS)}
+_METHOD_NAMES = tuple(METHODS)
+
+
+def _compiled_find(
+    points,
+    pixels,
+    model,
+    image_size,
+    method,
+    threshold_px,
+    confidence,
+    max_iterations,
+    refine,
+    loss,
+    square_length,
+    rng,
+    check_finite,
+) -> CameraPoseResult | None:
+    """find_camera_pose in one compiled call (pose/find_pose.h), or None for the generic path.
+
+    Taken for a camera that camera/lens.h computes, a loss of ``optim.LOSSES`` and the
+    options the generic path accepts; the same steps and rules, on the same problem
+    (tests/pose/test_compiled_pose.py holds the two paths to the same results).
+    """
+    kernels = fast.pose
+    if kernels is None or not isinstance(loss, str) or loss not in LOSS_CODES:
+        return None
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int | np.integer):
+        return None
+    if max_iterations < 1 or method not in _METHOD_CODES:
+        return None
+    spec = lens_spec(model)
+    if spec is None:
+        return None
+    if not check_finite and not (np.isfinite(points).all() and np.isfinite(pixels).all()):
+        return None  # the generic path reports it
+    seed = _seed(rng)
+    rays, valid = model.unproject(pixels, check_finite=False)
+    rays, valid = np.asarray(rays, dtype=np.float64), np.asarray(valid, dtype=bool)
+    if not valid.all():
+        rays = np.where(valid[:, None], rays, np.array([0.0, 0.0, 1.0]))
+    n = len(points)
+    ransac_mask, inlier_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    out = kernels.find_camera_pose(
+        *spec,
+        np.ascontiguousarray(points),
+        np.ascontiguousarray(pixels),
+        np.ascontiguousarray(rays),
+        np.ascontiguousarray(valid),
+        _METHOD_CODES[method],
+        threshold_px,
+        confidence,
+        int(max_iterations),
+        bool(refine),
+        LOSS_CODES[loss],
+        0.0 if square_length is None else float(square_length),
+        seed,
+        ransac_mask,
+        inlier_mask,
+    )
+    return _compiled_result(
+        out,
+        n,
+        pixels,
+        model,
+        image_size,
+        method,
+        threshold_px,
+        confidence,
+        max_iterations,
+        ransac_mask,
+        inlier_mask,
+    )
+
+
+def _seed(rng) -> int:
+    """A 64-bit seed for the compiled search from ``rng`` (None, an int, a Generator)."""
+    if rng is None:
+        return random.getrandbits(64)
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
+        return int(rng) & (2**64 - 1)
+    return int(as_rng(rng).integers(0, 2**63))
+
+
+def _compiled_result(
+    out,
+    n,
+    pixels,
+    model,
+    image_size,
+    method,
+    threshold_px,
+    confidence,
+    max_iterations,
+    ransac_mask,
+    inlier_mask,
+) -> CameraPoseResult:
+    """The CameraPoseResult of the compiled pipeline's report (its codes made reasons)."""
+    failure, count, status, used_code, _planar, ransac_report, rotations, translations = out[:8]
+    errors, covariances, rms, direct_nfa = out[8:]
+    used = _METHOD_NAMES[used_code]
+    ransac_result = None
+    if ransac_report is not None:
+        found, rotation, translation, *counts = ransac_report
+        matrix = np.concatenate([rotation, translation[:, None]], axis=1) if found else None
+        extent = np.ptp(pixels, axis=0)
+        p0 = min(1.0, np.pi * threshold_px**2 / float(max(extent[0], 1.0) * max(extent[1], 1.0)))
+        ransac_result = SearchOutcome(matrix, ransac_mask, *counts, p0, 3).result(
+            confidence,
+            max_iterations,
+            0,
+            min_inliers=4,
+            max_log10_nfa=ESTIMATOR_MAX_LOG10_NFA,
+            require_confidence=True,
+        )
+    if failure:
+        reason, before = _compiled_reason(
+            failure, count, status, n, method, threshold_px, ransac_result
+        )
+        if before:
+            return _failure(n, reason, method)
+        nfa = direct_nfa if ransac_result is None else float("nan")
+        conf = 1.0 if ransac_result is None else 0.0
+        return _failure(n, reason, used, ransac_result, nfa, conf)
+    if ransac_result is not None:
+        log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
+    else:
+        log10_nfa, conf = direct_nfa, 1.0
+    if not log10_nfa <= ESTIMATOR_MAX_LOG10_NFA:
+        reason = (
+            f"the {int(np.count_nonzero(inlier_mask))} inliers of {n} are what chance gives "
+            f"(log10 NFA = {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
+        )
+        return _failure(n, reason, used, ransac_result, log10_nfa, conf)
+    poses = [
+        Pose._trusted(r, t, ("cam", "world")) for r, t in zip(rotations, translations, strict=True)
+    ]
+    candidates, candidate_errors = (), ()
+    if len(poses) == 2:
+        candidates, candidate_errors = tuple(poses), (float(errors[0]), float(errors[1]))
+    return CameraPoseResult(
+        poses[0],
+        Camera(model, poses[0], image_size),
+        inlier_mask,
+        rms,
+        covariances[0],
+        used,
+        True,
+        "",
+        candidates,
+        candidate_errors,
+        ransac_result,
+        log10_nfa,
+        conf,
+    )
+
+
+def _compiled_reason(failure, count, status, n, method, threshold_px, ransac_result):
+    """``(reason, before)``: the text of a failure code, and whether it came before a method."""
+    if failure == 1:
+        return f"{count} pixels lie where the camera model cannot unproject them", True
+    if failure in (2, 3):
+        shape = "coincident" if failure == 2 else "collinear"
+        return f"the world points are {shape}: the pose is not determined", True
+    if failure == 4:
+        return (
+            f"only {count} distinct world points among {n} correspondences (the others "
+            "repeat them): "
+            f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses"
+        ), True
+    if failure == 5:
+        return solver_reason(method, status, count, n), False
+    if failure == 6:
+        reason = ransac_result.reason or "the robust search found no significant pose"
+        return reason, False
+    if failure == 7:
+        return "every point lies behind the camera under the best pose", False
+    return (
+        f"{count} distinct world points lie within threshold_px={threshold_px:g} "
+        f"of the best pose; at least {_MIN_DISTINCT} are needed"
+    ), False

@@ -323,6 +323,14 @@ _SHAPE_ENDINGS = {
 }
 
 
+def solver_reason(method: str, status: int, count: int, n: int) -> str:
+    """The reason text of a compiled solver's failure (camgeo::PnPStatus ``status``) on n points."""
+    if status in (_STATUS_COINCIDENT, _STATUS_COLLINEAR):
+        shape = "coincident" if status == _STATUS_COINCIDENT else "collinear"
+        return f"the world points are {shape}: {_SHAPE_ENDINGS[method]}"
+    return _REASONS[status].format(behind=count, n=n)
+
+
 def solve_compiled(
     method: str, rays: np.ndarray, points: np.ndarray, square_length: float = 0.0
 ) -> PnPResult:
@@ -336,12 +344,7 @@ def solve_compiled(
         method, np.ascontiguousarray(rays), np.ascontiguousarray(points), float(square_length)
     )
     if status:
-        if status in (_STATUS_COINCIDENT, _STATUS_COLLINEAR):
-            shape = "coincident" if status == _STATUS_COINCIDENT else "collinear"
-            reason = f"the world points are {shape}: {_SHAPE_ENDINGS[method]}"
-        else:
-            reason = _REASONS[status].format(behind=count, n=len(points))
-        return PnPResult(None, False, reason)
+        return PnPResult(None, False, solver_reason(method, status, count, len(points)))
     if not method.startswith("ippe"):
         return PnPResult(make_pose(rotations[0], translations[0]), True, "", float(errors[0]))
     poses = tuple(make_pose(r, t) for r, t in zip(rotations, translations, strict=True))

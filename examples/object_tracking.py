@@ -225,12 +225,14 @@ def plot(path, truth, tracked, errors, latency, picture, quick: bool) -> Path:
     """Trajectory, errors and latencies (F - 1, 3 s) over time, and the last frame drawn."""
     frames = np.arange(len(truth))
     figure, axes = plt.subplots(2, 2, figsize=(12, 8))
-    true_xyz = 1e3 * np.array([pose.translation for pose in truth])
-    found_xyz = 1e3 * np.array([pose.translation for pose in tracked])
-    for axis, name, color in zip(range(3), "xyz", "rgb", strict=True):
+    offset = [0.0, 0.0, DISTANCE]
+    true_xyz = 1e3 * (np.array([pose.translation for pose in truth]) - offset)
+    found_xyz = 1e3 * (np.array([pose.translation for pose in tracked]) - offset)
+    names = ("x", "y", f"z - {1e3 * DISTANCE:.0f}")
+    for axis, name, color in zip(range(3), names, "rgb", strict=True):
         axes[0, 0].plot(frames, true_xyz[:, axis], color=color, label=f"{name} true")
         axes[0, 0].plot(frames, found_xyz[:, axis], "--", color="k", linewidth=0.8)
-    axes[0, 0].set(title="object position in the camera (dashed: tracked)", ylabel="mm")
+    axes[0, 0].set(title="object centre in the camera (dashed: tracked)", ylabel="mm")
     axes[0, 0].legend(loc="upper right", fontsize=8)
     axes[0, 1].plot(frames, errors[:, 0], color="tab:blue")
     axes[0, 1].set(title="pose error", xlabel="frame", ylabel="rotation (deg)")

@@ -11,8 +11,9 @@ later frame is tracked from the previous pose: the model is rendered at that
 pose (at half resolution, through the same lens), KLT flow carries the
 render's corners (3D from its depth) into the frame, and
 ``refine_camera_pose`` (Huber loss) refines the previous pose on them. It
-prints the latency of each stage and the pose error per frame, and draws
-the trajectory, the errors and latencies over time and the last frame.
+prints the median and worst latency of each stage (wall-clock and CPU time)
+and the pose error against the truth, and draws the trajectory, the errors
+and latencies over time and the last frame with the tracked outline.
 
     python examples/object_tracking.py [--quick] [--output DIR]
 """
@@ -115,10 +116,10 @@ def model_views(camera, mesh, orb, num_views: int) -> Views:
     descriptors, points = [], []
     rays = pixel_rays(camera)
     for k in range(num_views):
-        z = 1.0 - 2.0 * (k + 0.5) / num_views
-        direction = np.array([np.sqrt(1 - z * z) * np.cos(golden * k), z, 0.0])
-        direction[2] = np.sqrt(1 - z * z) * np.sin(golden * k)
-        up = (0.0, 0.0, 1.0) if abs(direction[2]) < 0.9 else (0.0, 1.0, 0.0)
+        y = 1.0 - 2.0 * (k + 0.5) / num_views  # a Fibonacci sphere of directions
+        ring = np.sqrt(1.0 - y * y)
+        direction = np.array([ring * np.cos(golden * k), y, ring * np.sin(golden * k)])
+        up = (0.0, 1.0, 0.0) if abs(y) < 0.9 else (0.0, 0.0, 1.0)
         cam_from_object = look_at(DISTANCE * direction, np.zeros(3), up=up)
         rendering = render_mesh(camera, mesh, cam_from_object, rays=rays, cull_backfaces=True)
         image = rendering.to_uint8()[..., 0]

@@ -14,6 +14,7 @@ from camgeo.pose.solvers import (
     ippe,
     ippe_square,
     p3p,
+    sqpnp,
     square_corners,
 )
 
@@ -31,5 +32,6 @@ __all__ = [
     "ippe_square",
     "p3p",
     "refine_camera_pose",
+    "sqpnp",
     "square_corners",
 ]

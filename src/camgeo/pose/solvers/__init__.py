@@ -1,4 +1,4 @@
-"""Absolute-pose solvers on clean data: P3P (batched over samples, C++), EPnP, IPPE, DLT.
+"""Absolute-pose solvers on clean data: P3P (batched, C++), SQPnP (C++), EPnP, IPPE, DLT.
 Lives here: one solver per file, on unit rays (any camera model), returning ``cam_from_world``.
 Not here: the RANSAC estimator, refinement and ``find_camera_pose`` (``camgeo.pose``).
 
@@ -19,6 +19,7 @@ from camgeo.pose.solvers._dlt import dlt
 from camgeo.pose.solvers._epnp import epnp
 from camgeo.pose.solvers._ippe import ippe, ippe_square, square_corners
 from camgeo.pose.solvers._p3p import p3p
+from camgeo.pose.solvers._sqpnp import sqpnp
 
 __all__ = [
     "PnPResult",
@@ -28,5 +29,6 @@ __all__ = [
     "ippe",
     "ippe_square",
     "p3p",
+    "sqpnp",
     "square_corners",
 ]

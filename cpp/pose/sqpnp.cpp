@@ -42,7 +42,7 @@ constexpr double kOrthogonalTol = 1e-8;
 constexpr double kSearchTol = 1e-6;
 constexpr double kStepTol = 1e-13;
 constexpr int kMaxSqpSteps = 15;
-constexpr int kMaxPolishSteps = 30;
+constexpr int kMaxPolishSteps = 100;
 // The centred points' covariance (from the moments) decides "not collinear" when its
 // second eigenvalue exceeds this times its first (extents 1e-5 apart, far above the
 // rounding of the covariance); below, a QR of the centred points decides.
@@ -221,22 +221,28 @@ double angle_of(double s, double c) {
   return std::atan2(s, c);
 }
 
-// Under (R, t) (in the frame of d_i): the number of points with a positive depth along
-// their rays, and the RMS angle between each ray and its camera-frame point.
-std::int64_t fit(const double* rays, const double* points, std::int64_t n,
-                 const Vector3d& origin, const Matrix3d& r, const Vector3d& t, double* rms) {
+// The number of points with a positive depth along their rays under (R, t) (frame of d_i).
+std::int64_t num_in_front(const double* rays, const double* points, std::int64_t n,
+                          const Vector3d& origin, const Matrix3d& r, const Vector3d& t) {
   std::int64_t front = 0;
+  for (std::int64_t i = 0; i < n; ++i) {
+    const Vector3d y = Eigen::Map<const Vector3d>(rays + 3 * i);
+    front += y.dot(r * (Eigen::Map<const Vector3d>(points + 3 * i) - origin) + t) > 0.0;
+  }
+  return front;
+}
+
+// The RMS angle between each ray and its camera-frame point under (R, t) (frame of d_i).
+double rms_angle(const double* rays, const double* points, std::int64_t n,
+                 const Vector3d& origin, const Matrix3d& r, const Vector3d& t) {
   double sum_sq = 0.0;
   for (std::int64_t i = 0; i < n; ++i) {
     const Vector3d y = Eigen::Map<const Vector3d>(rays + 3 * i);
     const Vector3d p = r * (Eigen::Map<const Vector3d>(points + 3 * i) - origin) + t;
-    const double depth = y.dot(p);
-    const double angle = angle_of(y.cross(p).norm(), depth);
-    front += depth > 0.0;
+    const double angle = angle_of(y.cross(p).norm(), y.dot(p));
     sum_sq += angle * angle;
   }
-  *rms = std::sqrt(sum_sq / static_cast<double>(n));
-  return front;
+  return std::sqrt(sum_sq / static_cast<double>(n));
 }
 
 // Omega = sum A_i^T P_i A_i - B^T S^-1 B (r^T Omega r, the cost with the best t for r) and
@@ -339,24 +345,28 @@ bool sqpnp(const double* rays, const double* points, std::int64_t n, double* rot
     const double ca = candidates[a].cost, cb = candidates[b].cost;
     return ca < cb || (!std::isnan(ca) && std::isnan(cb));
   });
-  // The least-cost minimum, polished, that puts most points in front (positive depth).
-  bool finite = false;
-  for (int c = 0; c < count; ++c) {
-    if (!std::isfinite(candidates[order[c]].cost)) break;
-    const Matrix3d r = sqp(omega, candidates[order[c]].rotation, kStepTol, kMaxPolishSteps);
+  if (count == 0 || !std::isfinite(candidates[order[0]].cost)) {
+    *status = kSqpnpNotFinite;
+    return false;
+  }
+  // The least-cost minimum, polished, with most points in front (positive depth along
+  // their rays), as the paper's cheirality test on every point.
+  for (int c = 0; c < count && std::isfinite(candidates[order[c]].cost); ++c) {
+    const Matrix3d& start = candidates[order[c]].rotation;
+    if (2 * num_in_front(rays, points, n, origin, start, translation_map * as_vector(start)) <= n) {
+      continue;
+    }
+    const Matrix3d r = sqp(omega, start, kStepTol, kMaxPolishSteps);
     const Vector3d t = translation_map * as_vector(r);  // in the frame of d_i
     const Vector3d t_world = t - r * origin;
-    if (!r.allFinite() || !t_world.allFinite()) continue;
-    finite = true;
-    double rms = 0.0;
-    if (2 * fit(rays, points, n, origin, r, t, &rms) <= n) continue;
+    if (!r.allFinite() || !t_world.allFinite()) break;
     rotation_out = r.transpose();  // row-major storage of r
     translation_out = t_world;
-    *rms_error_rad = rms;
+    *rms_error_rad = rms_angle(rays, points, n, origin, r, t);
     *status = kSqpnpOk;
     return true;
   }
-  *status = finite ? kSqpnpBehind : kSqpnpNotFinite;
+  *status = kSqpnpBehind;
   return false;
 }
 

@@ -14,7 +14,8 @@
 // eigenvalue lambda_k with 3 lambda_k below the best cost found so far, sequential
 // quadratic programming on the six orthonormality constraints finds each regional
 // minimum; each is projected onto SO(3) (SVD). The answer is the least-cost minimum that
-// puts most points in front of the camera (positive depth along their rays).
+// puts most points in front of the camera (positive depth along their rays), polished by
+// further SQP steps to a step of 1e-13.
 //
 // Preconditions: rows of `rays` nonzero; n >= 3. Coincident or collinear world points
 // (the tests of camgeo.pose.solvers._common.shape_of), rays all of one direction and

@@ -7,6 +7,9 @@
 - EPnP and IPPE: camgeo on unprojected rays against ``cv2.solvePnP``
   (``SOLVEPNP_EPNP``, ``SOLVEPNP_IPPE``) on the pixels; 0.5 px noise; error:
   the median rotation error over seeds.
+- SQPnP: camgeo's ``sqpnp`` (one C++ call) against ``cv2.solvePnP`` ``SOLVEPNP_SQPNP`` on
+  the same rays (OpenCV gets them as normalized image points, K = I), 10, 100 and 1,000
+  points, 0.5 px noise; error: the median rotation error over seeds.
 - The outlier sweep (the issue's protocol): 1,000 correspondences, 0.5 px
   noise, 0 %, 10 %, 50 % and 80 % outliers, 10 seeds each, a 3 px
   threshold for everyone, success = rotation error < 1 degree. camgeo's
@@ -27,7 +30,7 @@ import numpy as np
 from _harness import Row, median_time
 
 from camgeo import Pose, create_camera
-from camgeo.pose import AbsolutePoseEstimator, epnp, find_camera_pose, ippe, p3p
+from camgeo.pose import AbsolutePoseEstimator, epnp, find_camera_pose, ippe, p3p, sqpnp
 from camgeo.pose.solvers._p3p import p3p_kernel
 from camgeo.robust import ransac
 from camgeo.testing import make_scene, random_pose
@@ -190,6 +193,46 @@ def bench_epnp_ippe(quick: bool) -> list[Row]:
     return rows
 
 
+def bench_sqpnp(quick: bool) -> list[Row]:
+    """SQPnP: camgeo's sqpnp vs cv2.solvePnP SOLVEPNP_SQPNP on the same rays."""
+    import cv2
+
+    rows = []
+    for num in (10, 100) if quick else (10, 100, 1_000):
+        t_c, t_r, e_c, e_r = [], [], [], []
+        for seed in range(1 if quick else 5):
+            scene, points, pixels, camera = _pnp_inputs(seed, num, False)
+            truth = scene.cams_from_world[0]
+            rays = np.asarray(camera.model.unproject(pixels)[0])
+            normalized = np.ascontiguousarray(rays[:, :2] / rays[:, 2:])
+            eye = np.eye(3)
+
+            def ours(rays=rays, points=points):
+                return sqpnp(rays, points)
+
+            def theirs(normalized=normalized, points=points, eye=eye):
+                return cv2.solvePnP(points, normalized, eye, None, flags=cv2.SOLVEPNP_SQPNP)
+
+            t_c.append(median_time(ours, quick=quick))
+            t_r.append(median_time(theirs, quick=quick))
+            e_c.append(float(ours().cam_from_world.rotation_angle_to(truth)))
+            _, rvec, tvec = theirs()
+            e_r.append(float(Pose.from_rvec_tvec(rvec[:, 0], tvec[:, 0]).rotation_angle_to(truth)))
+        rows.append(
+            Row(
+                "sqpnp (on rays)",
+                f"N={num:,}, 0.5 px noise",
+                float(np.median(t_c)),
+                "cv2.solvePnP SOLVEPNP_SQPNP",
+                float(np.median(t_r)),
+                float(np.median(e_c)),
+                float(np.median(e_r)),
+                "rad",
+            )
+        )
+    return rows
+
+
 def _camgeo_engine(points, pixels, camera, seed):
     estimator = AbsolutePoseEstimator.from_camera(points, pixels, camera)
     result = ransac(estimator, THRESHOLD_PX, rng=seed)
@@ -319,4 +362,4 @@ def bench_outlier_sweep(quick: bool) -> list[Row]:
     return rows
 
 
-BENCHMARKS = [bench_p3p, bench_epnp_ippe, bench_outlier_sweep]
+BENCHMARKS = [bench_p3p, bench_epnp_ippe, bench_sqpnp, bench_outlier_sweep]

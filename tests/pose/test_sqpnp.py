@@ -1,4 +1,4 @@
-"""SQPnP (C++ kernel ``cpp/pose/sqpnp.cpp``): truth, OpenCV's SQPNP, global optimality, bad input."""
+"""SQPnP (the C++ kernel ``cpp/pose/sqpnp.cpp``): truth, OpenCV, global optimality, bad input."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from camgeo import create_camera
-from camgeo.pose import p3p, sqpnp
+from camgeo.pose import find_camera_pose, p3p, sqpnp
 from camgeo.pose.solvers._common import angular_errors
 from camgeo.testing import make_scene, random_pose
 
@@ -339,3 +339,17 @@ def test_sqpnp_rejects_bad_input(rng):
         sqpnp(rng.normal(size=(5, 3)), bad)
     result = sqpnp(rng.normal(size=(5, 3)), bad, check_finite=False)
     assert not result.success and "NaN" in result.reason
+
+
+def test_find_camera_pose_with_sqpnp():
+    """method="sqpnp": SQPnP on all correspondences, then the refinement."""
+    for planar in (False, True):
+        scene = make_scene(5, num_points=60, num_cameras=1, noise_px=0.5, planar=planar)
+        obs = scene.observations
+        camera = create_camera(fx=scene.K[0, 0], image_size=scene.image_size)
+        result = find_camera_pose(
+            scene.points_world[obs.point_idx], obs.pixels, camera, method="sqpnp"
+        )
+        assert result.success and result.method == "sqpnp"
+        assert float(result.cam_from_world.rotation_angle_to(scene.cams_from_world[0])) < 0.01
+        assert result.rms_error_px < 1.0

@@ -29,14 +29,22 @@ from camgeo.camera.model import CameraModel
 from camgeo.lie.se3 import Pose
 from camgeo.pose.estimators import AbsolutePoseEstimator
 from camgeo.pose.refine import refine_camera_pose
-from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square
+from camgeo.pose.solvers import PnPResult, dlt, epnp, ippe, ippe_square, sqpnp
 from camgeo.pose.solvers._common import plane_frame, shape_of
 from camgeo.robust._ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
 
 __all__ = ["CameraPoseResult", "find_camera_pose", "METHODS"]
 
 #: The methods of :func:`find_camera_pose` and the fewest correspondences each needs.
-METHODS = {"auto": 4, "p3p_ransac": 4, "epnp": 4, "ippe": 4, "ippe_square": 4, "dlt": 6}
+METHODS = {
+    "auto": 4,
+    "p3p_ransac": 4,
+    "epnp": 4,
+    "sqpnp": 4,
+    "ippe": 4,
+    "ippe_square": 4,
+    "dlt": 6,
+}
 
 
 @dataclass(frozen=True, repr=False)
@@ -148,8 +156,8 @@ def find_camera_pose(
     camera : Camera or CameraModel
         The intrinsics, any registered model; a Camera's own pose is ignored.
     method : str
-        ``"auto"``, ``"p3p_ransac"``, ``"epnp"``, ``"ippe"``, ``"ippe_square"``
-        (with ``square_length``) or ``"dlt"``.
+        ``"auto"``, ``"p3p_ransac"``, ``"epnp"``, ``"sqpnp"``, ``"ippe"``,
+        ``"ippe_square"`` (with ``square_length``) or ``"dlt"``.
     threshold_px : float
         Inlier threshold in pixels, > 0.
     confidence : float
@@ -337,8 +345,8 @@ def _initial_pose(problem, method, square_length, confidence, max_iterations, rn
     rays, points, n = problem.rays, problem.points, problem.n
     if method == "ippe_square":
         return ippe_square(rays, square_length, check_finite=False), np.ones(n, bool), method, None
-    if method in ("epnp", "ippe", "dlt"):
-        solver = {"epnp": epnp, "ippe": ippe, "dlt": dlt}[method]
+    if method in ("epnp", "sqpnp", "ippe", "dlt"):
+        solver = {"epnp": epnp, "sqpnp": sqpnp, "ippe": ippe, "dlt": dlt}[method]
         return solver(rays, points, check_finite=False), np.ones(n, dtype=bool), method, None
     if method == "auto" and np.all(problem.valid):
         direct = (ippe if problem.planar else epnp)(rays, points, check_finite=False)

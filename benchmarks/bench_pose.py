@@ -150,6 +150,16 @@ def _pnp_inputs(seed: int, num: int, planar: bool, noise_px: float = 0.5):
     return scene, scene.points_world[obs.point_idx], obs.pixels, camera
 
 
+def _time_and_error(ours, theirs, truth, quick, lists) -> None:
+    """Append the times and rotation errors of camgeo's solver and cv2.solvePnP to ``lists``."""
+    t_c, t_r, e_c, e_r = lists
+    t_c.append(median_time(ours, quick=quick))
+    t_r.append(median_time(theirs, quick=quick))
+    e_c.append(float(ours().cam_from_world.rotation_angle_to(truth)))
+    _, rvec, tvec = theirs()
+    e_r.append(float(Pose.from_rvec_tvec(rvec[:, 0], tvec[:, 0]).rotation_angle_to(truth)))
+
+
 def bench_epnp_ippe(quick: bool) -> list[Row]:
     """EPnP and IPPE on unprojected rays vs cv2.solvePnP on the pixels."""
     import cv2
@@ -173,11 +183,7 @@ def bench_epnp_ippe(quick: bool) -> list[Row]:
             def theirs(points=points, pixels=pixels, scene=scene, flag=flag):
                 return cv2.solvePnP(points, pixels, scene.K, None, flags=flag)
 
-            t_c.append(median_time(ours, quick=quick))
-            t_r.append(median_time(theirs, quick=quick))
-            e_c.append(float(ours().cam_from_world.rotation_angle_to(truth)))
-            _, rvec, tvec = theirs()
-            e_r.append(float(Pose.from_rvec_tvec(rvec[:, 0], tvec[:, 0]).rotation_angle_to(truth)))
+            _time_and_error(ours, theirs, truth, quick, (t_c, t_r, e_c, e_r))
         rows.append(
             Row(
                 f"{name} (rays from unproject, included)",
@@ -213,11 +219,7 @@ def bench_sqpnp(quick: bool) -> list[Row]:
             def theirs(normalized=normalized, points=points, eye=eye):
                 return cv2.solvePnP(points, normalized, eye, None, flags=cv2.SOLVEPNP_SQPNP)
 
-            t_c.append(median_time(ours, quick=quick))
-            t_r.append(median_time(theirs, quick=quick))
-            e_c.append(float(ours().cam_from_world.rotation_angle_to(truth)))
-            _, rvec, tvec = theirs()
-            e_r.append(float(Pose.from_rvec_tvec(rvec[:, 0], tvec[:, 0]).rotation_angle_to(truth)))
+            _time_and_error(ours, theirs, truth, quick, (t_c, t_r, e_c, e_r))
         rows.append(
             Row(
                 "sqpnp (on rays)",

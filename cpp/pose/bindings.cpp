@@ -10,6 +10,7 @@
 #include "pose/p3p.h"
 #include "pose/pnp_solvers.h"
 #include "pose/refine_pose.h"
+#include "pose/sqpnp.h"
 
 namespace camgeo {
 
@@ -167,7 +168,7 @@ void bind_pose(nb::module_& m) {
           std::copy(r.covariances[j], r.covariances[j] + 36, covariances.data() + 36 * j);
         }
         return nb::make_tuple(
-            static_cast<int>(r.failure), r.count, static_cast<int>(r.solver_status),
+            static_cast<int>(r.failure), r.count, r.solver_status,
             static_cast<int>(r.used), r.planar, ransac, new_array({k, 3, 3}, rotations.data()),
             new_array({k, 3}, translations.data()), new_array({k}, r.errors),
             new_array({k, 6, 6}, covariances.data()), r.rms_error, r.log10_nfa);
@@ -178,6 +179,28 @@ void bind_pose(nb::module_& m) {
       "square's side and a seed; fills ransac_mask and inlier_mask (N,). Returns (failure,\n"
       "count, solver_status, used, planar, ransac report or None, rotations (K, 3, 3),\n"
       "translations (K, 3), errors (K,), covariances (K, 6, 6), rms_error, log10_nfa).");
+
+  // SQPnP on one problem (cpp/pose/sqpnp.h).
+  using Rows = nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu,
+                           nb::shape<-1, 3>>;
+  m.def(
+      "sqpnp",
+      [](Rows rays, Rows points, Array<double, nb::shape<3, 3>> rotation,
+         Array<double, nb::shape<3>> translation) {
+        const auto num = static_cast<std::int64_t>(rays.shape(0));
+        double rms = 0.0;
+        int status = 0;
+        {
+          nb::gil_scoped_release release;
+          sqpnp(rays.data(), points.data(), num, rotation.data(), translation.data(), &rms,
+                &status);
+        }
+        return nb::make_tuple(status, rms);
+      },
+      nb::arg("rays"), nb::arg("points"), nb::arg("rotation"), nb::arg("translation"),
+      "SQPnP on one problem: nonzero rays (N, 3) and world points (N, 3), N >= 3, fill\n"
+      "rotation (3, 3) and translation (3,) of cam_from_world; returns (status, rms_error_rad):\n"
+      "status 0 on success, else the SqpnpStatus code of cpp/pose/sqpnp.h.");
 }
 
 }  // namespace camgeo

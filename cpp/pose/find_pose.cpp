@@ -95,9 +95,8 @@ std::int64_t distinct_among(const std::vector<std::int64_t>& ids, const std::vec
   return count;
 }
 
-// The direct solvers on the correspondences `index` (all when empty).
-PnPSolution solve_direct(PoseMethod method, const double* rays, const double* points,
-                         std::int64_t n, double square_length) {
+PnPSolution solve_direct_pnp(PoseMethod method, const double* rays, const double* points,
+                             std::int64_t n, double square_length) {
   switch (method) {
     case PoseMethod::kIppeSquare:
       return ippe_square(rays, square_length);
@@ -108,6 +107,26 @@ PnPSolution solve_direct(PoseMethod method, const double* rays, const double* po
     default:
       return epnp(rays, points, n);
   }
+}
+
+// A direct solver; status: its PnPStatus, or for SQPnP its SqpnpStatus.
+PnPSolution solve_direct(PoseMethod method, const double* rays, const double* points,
+                         std::int64_t n, double square_length, int* status) {
+  if (method == PoseMethod::kSqpnp) {
+    PnPSolution solution;
+    PnPCandidate& candidate = solution.candidates[0];
+    *status = 0;
+    if (sqpnp(rays, points, n, candidate.rotation, candidate.translation,
+              &candidate.rms_error_rad, status)) {
+      solution.num_candidates = 1;
+    } else {
+      solution.status = PnPStatus::kRankDeficient;  // any failure: *status says which
+    }
+    return solution;
+  }
+  PnPSolution solution = solve_direct_pnp(method, rays, points, n, square_length);
+  *status = static_cast<int>(solution.status);
+  return solution;
 }
 
 // The chance inlier probability of a pixel: pi t^2 over the pixels' bounding box.
@@ -181,19 +200,21 @@ FindPoseReport find_pose(const Lens& lens, const double* points, const double* p
   PnPSolution start;
   bool have_start = false;
   if (!robust) {
-    start = solve_direct(method, rays, points, n, options.square_length);
+    int status = 0;
+    start = solve_direct(method, rays, points, n, options.square_length, &status);
     report.used = method;
-    if (start.status != PnPStatus::kOk) {
+    if (status != 0) {
       report.failure = PoseFailure::kSolver;
-      report.solver_status = start.status;
+      report.solver_status = status;
       report.count = start.count;
       return report;
     }
     have_start = true;
   } else if (method == PoseMethod::kAuto && invalid == 0) {
     const PoseMethod direct = report.planar ? PoseMethod::kIppe : PoseMethod::kEpnp;
-    PnPSolution fit = solve_direct(direct, rays, points, n, 0.0);
-    if (fit.status == PnPStatus::kOk) {
+    int status = 0;
+    PnPSolution fit = solve_direct(direct, rays, points, n, 0.0, &status);
+    if (status == 0) {
       pixel_errors(lens, model_of(fit.candidates[0]), points, pixels, n, errors.data());
       if (std::all_of(errors.begin(), errors.end(),
                       [&](double e) { return e < options.threshold; })) {

@@ -17,11 +17,12 @@
 #include "pose/pnp_ransac.h"
 #include "pose/pnp_solvers.h"
 #include "pose/refine_pose.h"
+#include "pose/sqpnp.h"
 
 namespace camgeo {
 
 // The methods of find_camera_pose, in estimate.METHODS order.
-enum class PoseMethod : int { kAuto = 0, kP3PRansac, kEpnp, kIppe, kIppeSquare, kDlt };
+enum class PoseMethod : int { kAuto = 0, kP3PRansac, kEpnp, kSqpnp, kIppe, kIppeSquare, kDlt };
 
 struct FindPoseOptions {
   PoseMethod method = PoseMethod::kAuto;
@@ -51,7 +52,7 @@ enum class PoseFailure : int {
 struct FindPoseReport {
   PoseFailure failure = PoseFailure::kNone;
   std::int64_t count = 0;
-  PnPStatus solver_status = PnPStatus::kOk;
+  int solver_status = 0;  // the direct solver's PnPStatus (sqpnp: its SqpnpStatus)
   PoseMethod used = PoseMethod::kAuto;
   bool planar = false;
   bool ran_ransac = false;

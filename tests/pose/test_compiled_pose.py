@@ -204,7 +204,7 @@ def test_find_camera_pose_matches_the_generic_path(seed):
     problem = make_pnp_problem(
         seed, num_points=num_points, outlier_ratio=outliers, degeneracy=degeneracy
     )
-    method = ("auto", "p3p_ransac", "auto", "epnp" if degeneracy == "none" else "ippe")[seed % 4]
+    method = ("auto", "p3p_ransac", "sqpnp", "epnp" if degeneracy == "none" else "ippe")[seed % 4]
     if method not in ("auto", "p3p_ransac") and outliers:
         method = "auto"
     loss = ("linear", "huber", "cauchy")[seed % 3]
@@ -255,6 +255,8 @@ def _degenerate_cases():
         ),
         ("no-refine", points, pixels, camera, dict(refine=False)),
         ("dlt", points, pixels, camera, dict(method="dlt")),
+        ("sqpnp-collinear", line, pixels[:10], camera, dict(method="sqpnp")),
+        ("sqpnp-behind", behind, pixels, camera, dict(method="sqpnp")),
         ("ippe-general", points, pixels, camera, dict(method="ippe")),
         ("ippe-square", square, square_px, model, dict(method="ippe_square", square_length=2.0)),
         ("tight", points, pixels, camera, dict(threshold_px=0.05)),
@@ -273,6 +275,8 @@ _CASE_NAMES = [
     "few-iterations",
     "no-refine",
     "dlt",
+    "sqpnp-collinear",
+    "sqpnp-behind",
     "ippe-general",
     "ippe-square",
     "tight",

@@ -150,49 +150,49 @@ int evaluate_pose(const Lens& lens, const double* points, const double* pixels, 
   const double* R = state->rotation;
   const double* t = state->translation;
   const double a2 = options.loss_scale * options.loss_scale;
-  Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-  double cost = 0.0, squares = 0.0;
-  bool residuals_finite = true, jacobian_finite = true;
+  double h[21] = {0.0}, g[6] = {0.0};  // the upper triangle of J~^T J~, row by row; J~^T r~
+  double cost = 0.0, squares = 0.0, residual_sum = 0.0;
   for (std::int64_t i = 0; i < m; ++i) {
-    const double* x = points + 3 * i;
-    double p[3];
-    transform(R, t, x, p);
-    double pixel[2], d[6];
+    double p[3], pixel[2], d[6];
+    transform(R, t, points + 3 * i, p);
     lens.project(p, pixel, d);
     double res[2] = {pixel[0] - pixels[2 * i], pixel[1] - pixels[2 * i + 1]};
-    Eigen::Matrix<double, 2, 6> jac;
-    for (int a = 0; a < 2; ++a) {
-      const double g0 = d[3 * a], g1 = d[3 * a + 1], g2 = d[3 * a + 2];
-      jac(a, 0) = g0;
-      jac(a, 1) = g1;
-      jac(a, 2) = g2;
-      jac(a, 3) = p[1] * g2 - p[2] * g1;
-      jac(a, 4) = p[2] * g0 - p[0] * g2;
-      jac(a, 5) = p[0] * g1 - p[1] * g0;
-    }
-    if (!(std::isfinite(res[0]) && std::isfinite(res[1]))) residuals_finite = false;
-    if (!jac.allFinite()) jacobian_finite = false;
+    residual_sum += res[0] + res[1];
     const double s = res[0] * res[0] + res[1] * res[1];
+    double w = 1.0;
     if (options.loss == LossKind::kLinear) {
       cost += s;
     } else {
       double rho, rho1;
       evaluate_loss(options.loss, a2, s, &rho, &rho1);
       cost += rho;
-      const double w = std::sqrt(std::max(rho1, 0.0));
+      w = std::sqrt(std::max(rho1, 0.0));
       res[0] *= w;
       res[1] *= w;
-      jac *= w;
     }
     squares += res[0] * res[0] + res[1] * res[1];
-    h.noalias() += jac.transpose() * jac;
-    g.noalias() += jac.transpose() * Eigen::Map<const Eigen::Vector2d>(res);
+    for (int a = 0; a < 2; ++a) {
+      // Row a of d pixel / d (v, w): g, then p x g (the left update's d p = v + w x p).
+      const double g0 = d[3 * a], g1 = d[3 * a + 1], g2 = d[3 * a + 2];
+      const double j[6] = {w * g0, w * g1, w * g2, w * (p[1] * g2 - p[2] * g1),
+                           w * (p[2] * g0 - p[0] * g2), w * (p[0] * g1 - p[1] * g0)};
+      int k = 0;
+      for (int r = 0; r < 6; ++r) {
+        g[r] += j[r] * res[a];
+        for (int c = r; c < 6; ++c) h[k++] += j[r] * j[c];
+      }
+    }
   }
-  if (!residuals_finite) return 1;
-  if (!jacobian_finite) return 2;
-  state->hessian = h;
-  state->gradient = g;
+  // A non-finite Jacobian entry makes the Hessian non-finite (times a zero weight too).
+  if (!std::isfinite(residual_sum)) return 1;
+  int k = 0;
+  for (int r = 0; r < 6; ++r) {
+    state->gradient[r] = g[r];
+    for (int c = r; c < 6; ++c) {
+      state->hessian(r, c) = state->hessian(c, r) = h[k++];
+    }
+  }
+  if (!state->hessian.allFinite() || !state->gradient.allFinite()) return 2;
   state->cost = 0.5 * cost;
   state->residual_norm = std::sqrt(squares);
   return 0;

@@ -53,6 +53,7 @@ _SPEC = re.compile(r"^\((.*)\)$")
 
 
 @functools.lru_cache(maxsize=256)
+@functools.lru_cache(maxsize=512)
 def _parse(spec: str) -> tuple[bool, tuple[str, ...]]:
     match = _SPEC.match(spec.replace(" ", ""))
     if match is None:
@@ -252,12 +253,17 @@ def as_float_arrays(
         and the named sizes.
     """
     values = [value for value, _ in args.values()]
-    for name, value in zip(args, values, strict=True):
-        _check_kind(name, value)
-    call_xp, dtype, device = _backend.common(*values)
-    if xp is not None:  # a forced namespace is the estimators' NumPy: always float64
-        call_xp, dtype, device = xp, xp.float64, None
-    arrays = [_backend.convert(value, call_xp, dtype, device) for value in values]
+    if xp is _backend.numpy_xp and all(
+        type(value) is np.ndarray and value.dtype == np.float64 for value in values
+    ):  # the estimators' common case: already what they compute in
+        call_xp, arrays = xp, values
+    else:
+        for name, value in zip(args, values, strict=True):
+            _check_kind(name, value)
+        call_xp, dtype, device = _backend.common(*values)
+        if xp is not None:  # a forced namespace is the estimators' NumPy: always float64
+            call_xp, dtype, device = xp, xp.float64, None
+        arrays = [_backend.convert(value, call_xp, dtype, device) for value in values]
     sizes: dict[str, dict[str, int]] = {}
     for (name, (_, spec)), array in zip(args.items(), arrays, strict=True):
         if spec is not None:

@@ -211,7 +211,7 @@ FindPoseReport find_pose(const Lens& lens, const double* points, const double* p
     }
     have_start = true;
   } else if (method == PoseMethod::kAuto && invalid == 0) {
-    const PoseMethod direct = report.planar ? PoseMethod::kIppe : PoseMethod::kEpnp;
+    const PoseMethod direct = report.planar ? PoseMethod::kIppe : PoseMethod::kSqpnp;
     int status = 0;
     PnPSolution fit = solve_direct(direct, rays, points, n, 0.0, &status);
     if (status == 0) {

@@ -35,7 +35,7 @@ def _inputs(seed, *, num_points=200, planar=False, noise_px=0.0, outlier_ratio=0
 @pytest.mark.parametrize(
     ("planar", "method", "expected"),
     [
-        (False, "auto", "epnp"),
+        (False, "auto", "sqpnp"),
         (True, "auto", "ippe"),
         (False, "epnp", "epnp"),
         (True, "epnp", "epnp"),
@@ -364,7 +364,7 @@ def test_find_camera_pose_sigma_consensus_only_after_ransac():
     scene, points, pixels, camera = _inputs(4, num_points=60, noise_px=0.5)
     direct = find_camera_pose(points, pixels, camera, threshold_px=4.0)
     refit = refine_camera_pose(points, pixels, camera, direct.cam_from_world)
-    assert direct.method == "epnp"
+    assert direct.method == "sqpnp"
     assert direct.cam_from_world.rotation_angle_to(refit.cam_from_world) < 1e-9
     truth, points, pixels, camera = _heavy_tailed(0)
     huber = find_camera_pose(points, pixels, camera, threshold_px=8.0, loss="huber", rng=0)

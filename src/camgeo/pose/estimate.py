@@ -369,7 +369,7 @@ def _problem(points, pixels, model, threshold_px, method, check_finite) -> _Prob
 def _initial_pose(problem, method, square_length, confidence, max_iterations, rng):
     """The method choice: ``(start, inliers, used method, RansacResult or None)``.
 
-    ``"auto"`` keeps the direct fit (IPPE or EPnP) when it leaves every correspondence
+    ``"auto"`` keeps the direct fit (IPPE or SQPnP) when it leaves every correspondence
     within ``threshold_px``, and runs P3P RANSAC otherwise; ``start`` is a PnPResult.
     """
     rays, points, n = problem.rays, problem.points, problem.n
@@ -379,11 +379,11 @@ def _initial_pose(problem, method, square_length, confidence, max_iterations, rn
         solver = {"epnp": epnp, "sqpnp": sqpnp, "ippe": ippe, "dlt": dlt}[method]
         return solver(rays, points, check_finite=False), np.ones(n, dtype=bool), method, None
     if method == "auto" and np.all(problem.valid):
-        direct = (ippe if problem.planar else epnp)(rays, points, check_finite=False)
+        direct = (ippe if problem.planar else sqpnp)(rays, points, check_finite=False)
         if direct.success:
             errors = _pixel_errors(problem.model, direct.cam_from_world, points, problem.pixels)
             if np.all(errors < problem.threshold_px):
-                used = "ippe" if problem.planar else "epnp"
+                used = "ippe" if problem.planar else "sqpnp"
                 return direct, np.ones(n, dtype=bool), used, None
     start, ransac_result = _ransac_pose(problem, confidence, max_iterations, rng)
     return start, ransac_result.inlier_mask, "p3p_ransac", ransac_result

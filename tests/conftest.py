@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
+from camgeo import _compiled
 from camgeo.testing.data import data_path
 
 # Deterministic and bounded by default (as SciPy does); "randomized" for nightly runs:
@@ -44,6 +45,21 @@ def pytest_runtest_setup(item):
                 pytest.skip(f"missing data: {data_path(name)}")
     if item.get_closest_marker("torch") is not None and not HAS_TORCH:
         pytest.skip("missing library: torch")
+
+
+@pytest.fixture(scope="module", params=["compiled", "generic"])
+def estimator_path(request):
+    """Run a module's tests on the estimators' compiled path, then on the generic one.
+
+    ``pytestmark = pytest.mark.usefixtures("estimator_path")`` makes a module's bad-input
+    and robustness tests hold for both: the generic path is the one inside
+    ``camgeo._compiled.references()``.
+    """
+    if request.param == "generic":
+        with _compiled.references():
+            yield request.param
+    else:
+        yield request.param
 
 
 @pytest.fixture

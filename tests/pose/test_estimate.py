@@ -17,6 +17,9 @@ from camgeo.pose.refine import _reprojection
 from camgeo.testing import data_path, make_scene
 from camgeo.testing.cameras import random_pinhole_model
 
+# The bad-input and robustness checks hold on the compiled and the generic path.
+pytestmark = pytest.mark.usefixtures("estimator_path")
+
 
 def _inputs(seed, *, num_points=200, planar=False, noise_px=0.0, outlier_ratio=0.0, camera=None):
     scene = make_scene(

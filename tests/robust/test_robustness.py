@@ -21,6 +21,9 @@ from camgeo.testing import make_two_view_problem
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import bench_robustness as suite  # noqa: E402
 
+# The bad-input and robustness checks hold on the compiled and the generic path.
+pytestmark = pytest.mark.usefixtures("estimator_path")
+
 CAMERA = create_camera(fx=500.0, image_size=(640, 480))
 
 

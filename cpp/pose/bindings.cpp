@@ -1,4 +1,5 @@
 // Bindings of the pose room (camgeo._core.pose).
+#include <cmath>
 #include <string_view>
 
 #include <nanobind/stl/string_view.h>
@@ -105,10 +106,15 @@ void bind_pose(nb::module_& m) {
                              residuals.data(), &all_in_front);
         }
         if (m < 3) return nb::make_tuple(m);
+        double squares = 0.0;  // the RMS of the residual norms over the used points
+        for (std::int64_t i = 0; i < 2 * static_cast<std::int64_t>(points.shape(0)); ++i) {
+          squares += residuals.data()[i] * residuals.data()[i];
+        }
+        const double rms = std::sqrt(squares / static_cast<double>(m));
         return nb::make_tuple(m, new_array({3, 3}, out.rotation), new_array({3}, out.translation),
                               static_cast<int>(out.termination), out.num_iterations,
                               out.failed_at, out.jacobian_failed, out.solver_failed,
-                              new_array({6, 6}, out.covariance), all_in_front);
+                              new_array({6, 6}, out.covariance), all_in_front, rms);
       },
       "refine_camera_pose on N points of one camera (kind, params, extras: camgeo.camera._lens):\n"
       "points (N, 3), pixels (N, 2), used (N,) bool (updated: the points behind the camera at\n"
@@ -116,7 +122,7 @@ void bind_pose(nb::module_& m) {
       "camgeo.optim.LOSSES), its scale, the most iterations and the pixel noise (<= 0:\n"
       "estimated); fills residuals (N, 2). Returns (m,) when fewer than 3 points are used, else\n"
       "(m, rotation, translation, termination, iterations, failed_at, jacobian_failed,\n"
-      "solver_failed, covariance (6, 6), all_in_front).");
+      "solver_failed, covariance (6, 6), all_in_front, rms_error).");
   m.def("solve_pnp", &solve_pnp, nb::arg("method"), nb::arg("rays"), nb::arg("points"),
         nb::arg("square_length"),
         "A non-minimal PnP solver, method 'epnp', 'ippe', 'ippe_square' or 'dlt', on rays (n, 3)\n"

@@ -137,6 +137,17 @@ class Camera:
         self._image_size = _check_image_size(image_size)
         self._shape = _batch_shape(model.shape, cam_from_world.shape)
 
+    @classmethod
+    def _trusted(cls, model: CameraModel, cam_from_world: Pose, image_size) -> Camera:
+        """A camera from parts already checked (the estimators' results: their own model,
+        a pose they made, the image size of the Camera they were given)."""
+        camera = cls.__new__(cls)
+        camera._model = model
+        camera._cam_from_world = cam_from_world
+        camera._image_size = image_size
+        camera._shape = _batch_shape(model.shape, cam_from_world.shape)
+        return camera
+
     def validate(self) -> Camera:
         """Run :func:`create_camera`'s checks on this camera; return it unchanged.
 

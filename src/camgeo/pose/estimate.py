@@ -704,7 +704,7 @@ def _compiled_result(
         candidates, candidate_errors = tuple(poses), (float(errors[0]), float(errors[1]))
     return CameraPoseResult(
         poses[0],
-        Camera(model, poses[0], image_size),
+        Camera._trusted(model, poses[0], image_size),
         inlier_mask,
         rms,
         covariances[0],

@@ -155,9 +155,6 @@ def refine_camera_pose(
     >>> refined.covariance.shape
     (6, 6)
     """
-    # the optimizer (and SciPy's sparse matrices) load only when a pose is refined
-    from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
-
     model = getattr(camera, "model", camera)
     if not hasattr(model, "project_with_jacobians"):
         raise TypeError(f"camera must be a Camera or a CameraModel; got {type(camera).__name__}")
@@ -191,6 +188,9 @@ def refine_camera_pose(
     )
     if compiled is not None:
         return compiled
+    # the optimizer (and SciPy's sparse matrices) load only when the generic path refines
+    from camgeo.optim import ParameterBlock, Problem, ResidualGroup, solve_least_squares
+
     _, front = model.project(start.apply(points, check_finite=False), check_finite=False)
     used &= _backend.to_numpy(front)
     idx = np.flatnonzero(used)
@@ -272,13 +272,24 @@ def _compiled_refinement(
     count = out[0]
     if count < 3:
         return _too_few(start, used, count)
-    _, rotation, translation, code, iterations, failed_at, jacobian, solver, covariance, front = out
+    (
+        _,
+        rotation,
+        translation,
+        code,
+        iterations,
+        failed_at,
+        jacobian,
+        solver,
+        covariance,
+        front,
+        rms,
+    ) = out
     success = code < _CONVERGED_CODES
     reason = "" if success else _reason(code, max_iterations, failed_at, jacobian, solver)
     if not front:
         success, reason = False, _BEHIND
     pose = Pose._trusted(rotation, translation, ("cam", "world"))
-    rms = float(np.sqrt(np.mean(np.sum(residuals[used] ** 2, axis=1))))
     return PoseRefinement(pose, covariance, residuals, used, rms, success, reason, iterations)
 
 

@@ -19,6 +19,8 @@ built once from a pinned seed and given to every side in this process:
   noise-free true correspondences.
 - ``triangulate_points`` of two views (the ``Observations`` it takes built in the timed
   call) against ``cv2.triangulatePoints``. Error: the median distance to the true points.
+- ``recover_relative_pose`` of the true essential matrix and 0.5 px noisy pixels against
+  ``cv2.recoverPose`` on the same matrix and pixels. Error: rotation error in degrees.
 - Single items: ``so3.exp`` and ``so3.log`` against ``cv2.Rodrigues`` and SciPy
   ``Rotation``; ``Pose`` compose (``@``) against ``cv2.composeRT`` and NumPy; ``Pose.apply``
   of one point against NumPy.
@@ -44,7 +46,13 @@ import numpy as np
 from _harness import Row, median_time
 
 from camgeo import Camera, create_camera
-from camgeo.epipolar import find_essential_matrix, find_fundamental_matrix, find_homography
+from camgeo.epipolar import (
+    essential_from_pose,
+    find_essential_matrix,
+    find_fundamental_matrix,
+    find_homography,
+    recover_relative_pose,
+)
 from camgeo.lie import Pose, so3
 from camgeo.observations import Observations
 from camgeo.pose import find_camera_pose
@@ -585,6 +593,39 @@ def bench_triangulation(quick: bool) -> list[Row]:
     return rows
 
 
+def bench_relative_pose(quick: bool) -> list[Row]:
+    """recover_relative_pose of the true E vs cv2.recoverPose on the same E and pixels."""
+    import cv2
+
+    def sides(problem):
+        p1, p2, camera = problem.pixels1, problem.pixels2, problem.camera
+        essential = essential_from_pose(problem.cam2_from_cam1)
+        K = np.asarray(camera.K)
+
+        def mine():
+            return recover_relative_pose(essential, p1, p2, camera).cam2_from_cam1
+
+        def theirs():
+            _, r, t, _ = cv2.recoverPose(essential, p1, p2, K)
+            return Pose(r, t.ravel())
+
+        return mine, theirs
+
+    floor = _floor(sides(make_two_view_problem(SEED, num_points=1))[0], quick)
+    rows = []
+    for n in _sizes(quick):
+        problem = make_two_view_problem(SEED, num_points=n, noise_px=0.5)
+
+        def error(pose, problem=problem):
+            return _degrees(pose, problem.cam2_from_cam1)
+
+        mine, theirs = sides(problem)
+        mine = _measure(mine, error, n, quick)
+        refs = {"cv2.recoverPose": _measure(theirs, error, n, quick)}
+        rows.append(_row("recover_relative_pose", f"N={n:,}", mine, refs, "deg", floor))
+    return rows
+
+
 # --- single items --------------------------------------------------------------------
 
 
@@ -706,5 +747,6 @@ BENCHMARKS = [
     bench_camera_pose,
     bench_two_view,
     bench_triangulation,
+    bench_relative_pose,
     bench_single_items,
 ]

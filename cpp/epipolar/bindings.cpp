@@ -1,14 +1,19 @@
 // Bindings of the epipolar room (camgeo._core.epipolar): the two-view minimal solvers,
 // scores and refits of camgeo.epipolar.estimators. Shapes as the docstrings say, arrays
 // C-contiguous float64 / int64 / bool, checked by the Python side.
+#include <algorithm>
+#include <vector>
+
 #include "common/ndarray.h"
 #include "epipolar/fundamental_7pt.h"
 #include "epipolar/homography_4pt.h"
 #include "epipolar/real_roots.h"
+#include "epipolar/recover_pose.h"
 #include "epipolar/refine_essential.h"
 #include "epipolar/refit.h"
 #include "epipolar/relpose_5pt.h"
 #include "epipolar/scoring.h"
+#include "triangulation/pinhole_rays.h"
 
 namespace camgeo {
 
@@ -183,6 +188,60 @@ void bind_epipolar(nb::module_& m) {
       nb::arg("a"), nb::arg("values"), nb::arg("vectors"),
       "numpy.linalg.eigh of a symmetric a (n, n), n <= 9, by cyclic Jacobi: values (n,)\n"
       "ascending, vectors (n, n) by columns; False for n > 9. For tests.");
+
+  // recover_relative_pose of one problem (epipolar/recover_pose.h).
+  m.def(
+      "recover_relative_pose",
+      [](CF64 essential, CF64 pixels1, CF64 pixels2, F64 rays1, F64 rays2, CBool use,
+         nb::handle intrinsics1, bool skew1, nb::handle intrinsics2, bool skew2, F64 points,
+         Bool in_front, F64 rotation, F64 translation) {
+        const std::int64_t n = static_cast<std::int64_t>(pixels1.shape(0));
+        const auto lens_free = [n](nb::handle intrinsics, bool skew, const CF64& pixels,
+                                   F64& rays) {
+          if (intrinsics.is_none()) return;
+          const CF64 k = nb::cast<CF64>(intrinsics);
+          lens_free_rays(k.data(), skew, pixels.data(), n, rays.data());
+        };
+        lens_free(intrinsics1, skew1, pixels1, rays1);
+        lens_free(intrinsics2, skew2, pixels2, rays2);
+        RecoveredPose pose{};
+        {
+          nb::gil_scoped_release release;
+          std::vector<std::int64_t> idx;
+          for (std::int64_t i = 0; i < n; ++i) {
+            if (use.data()[i]) idx.push_back(i);
+          }
+          const auto k = static_cast<std::int64_t>(idx.size());
+          std::vector<double> y1(3 * k), y2(3 * k), x(3 * k);
+          std::vector<char> front(k > 0 ? k : 1);
+          for (std::int64_t q = 0; q < k; ++q) {
+            std::copy(rays1.data() + 3 * idx[q], rays1.data() + 3 * idx[q] + 3, &y1[3 * q]);
+            std::copy(rays2.data() + 3 * idx[q], rays2.data() + 3 * idx[q] + 3, &y2[3 * q]);
+          }
+          if (k > 0) {
+            pose = recover_pose(essential.data(), y1.data(), y2.data(), k, x.data(),
+                                reinterpret_cast<bool*>(front.data()));
+          }
+          std::fill(points.data(), points.data() + 3 * n, 0.0);
+          std::fill(in_front.data(), in_front.data() + n, false);
+          for (std::int64_t q = 0; q < k; ++q) {
+            std::copy(&x[3 * q], &x[3 * q] + 3, points.data() + 3 * idx[q]);
+            in_front.data()[idx[q]] = front[q] != 0;
+          }
+        }
+        std::copy(pose.rotation, pose.rotation + 9, rotation.data());
+        std::copy(pose.translation, pose.translation + 3, translation.data());
+        return pose.num_in_front;
+      },
+      nb::arg("essential"), nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("rays1"),
+      nb::arg("rays2"), nb::arg("use"), nb::arg("intrinsics1").none(), nb::arg("skew1"),
+      nb::arg("intrinsics2").none(), nb::arg("skew2"), nb::arg("points"),
+      nb::arg("in_front"), nb::arg("rotation"), nb::arg("translation"),
+      "The number of pairs in front under the chosen pose: recover_relative_pose on the pairs\n"
+      "`use` (N,) bool of rays1, rays2 (N, 3) (epipolar/recover_pose.h), essential (3, 3).\n"
+      "intrinsics1/2 (5,) (fx, fy, cx, cy, skew) of a pinhole without distortion (with its\n"
+      "skew flag) fill rays1/2 from pixels1/2 (N, 2) first; None: the rays are given. Writes\n"
+      "points (N, 3) (0 where not in front), in_front (N,), rotation (3, 3), translation (3,).");
 }
 
 }  // namespace camgeo

@@ -7,6 +7,9 @@
 // right dtype: no silent copy).
 #include <cstddef>
 #include <cstdint>
+#include <vector>
+
+#include "camera/lens.h"
 
 #include "common/ndarray.h"
 #include "triangulation/accept_steps.h"
@@ -15,9 +18,12 @@
 #include "triangulation/group_by_index.h"
 #include "triangulation/normal_equations.h"
 #include "triangulation/observation_checks.h"
+#include "triangulation/pinhole_rays.h"
 #include "triangulation/reduce_per_point.h"
 #include "triangulation/to_cameras.h"
 #include "triangulation/triangulate.h"
+#include "triangulation/triangulate_problem.h"
+#include "triangulation/two_view_rays.h"
 #include "triangulation/two_view_valid.h"
 
 namespace camgeo {
@@ -27,6 +33,40 @@ namespace {
 template <typename A>
 std::int64_t rows(const A& a) {
   return static_cast<std::int64_t>(a.shape(0));
+}
+
+using Vector = nb::ndarray<const double, nb::numpy, nb::c_contig, nb::device::cpu, nb::ndim<1>>;
+
+// The lenses of camgeo.camera._lens.lens_spec tuples (kind, params, extras), one per camera;
+// with rays, also each observation's lens-free ray (every camera is then a pinhole
+// without distortion, extras[0] == 0).
+std::vector<Lens> lenses_of(nb::handle specs, const CI64& image_idx, const CF64& pixels,
+                            double* rays) {
+  std::vector<Lens> lenses;
+  std::vector<std::vector<double>> intrinsics;
+  std::vector<bool> skew;
+  for (nb::handle spec : specs) {
+    const int kind = nb::cast<int>(spec[0]);
+    const Vector params = nb::cast<Vector>(spec[1]);
+    const Vector extras = nb::cast<Vector>(spec[2]);
+    lenses.emplace_back(static_cast<Lens::Kind>(kind), params.data(),
+                        static_cast<int>(params.shape(0)), extras.data(),
+                        static_cast<int>(extras.shape(0)));
+    if (rays != nullptr) {
+      const bool has_skew = extras.data()[1] != 0;
+      std::vector<double> k(5, 0.0);
+      std::copy(params.data(), params.data() + (has_skew ? 5 : 4), k.begin());
+      intrinsics.push_back(k);
+      skew.push_back(has_skew);
+    }
+  }
+  if (rays != nullptr) {
+    for (std::int64_t k = 0; k < rows(image_idx); ++k) {
+      const std::int64_t c = image_idx.data()[k];
+      lens_free_rays(intrinsics[c].data(), skew[c], pixels.data() + 2 * k, 1, rays + 3 * k);
+    }
+  }
+  return lenses;
 }
 
 }  // namespace
@@ -205,6 +245,96 @@ void bind_triangulation(nb::module_& m) {
       nb::arg("step_tol"), nb::arg("cost_tol"), nb::arg("damping_max"),
       "Take or refuse the steps (K, 3) of the points idx (K,), in place: points (P, 3), "
       "hessian (P, 3, 3), gradient (P, 3), cost, damping, active (P,).");
+  m.def(
+      "triangulate_problem",
+      [](nb::handle lenses, CF64 rotations, CF64 translations, CF64 focal, CI64 point_idx,
+         CI64 image_idx, CF64 pixels, nb::handle rays, nb::handle usable,
+         std::int64_t num_points, int method, bool refine, std::int64_t max_iterations,
+         double min_angle_deg, double max_error_px, double sigma_px) {
+        const std::size_t m = image_idx.shape(0), p = static_cast<std::size_t>(num_points);
+        std::vector<double> own_rays;
+        std::vector<char> own_usable;
+        const double* ray_data = nullptr;
+        const bool* usable_data = nullptr;
+        if (rays.is_none()) {
+          own_rays.resize(3 * m);
+          own_usable.assign(m, 1);
+          ray_data = own_rays.data();
+          usable_data = reinterpret_cast<const bool*>(own_usable.data());
+        }
+        const std::vector<Lens> lens_list =
+            lenses_of(lenses, image_idx, pixels, rays.is_none() ? own_rays.data() : nullptr);
+        CF64 given_rays;
+        CBool given_usable;
+        if (!rays.is_none()) {
+          given_rays = nb::cast<CF64>(rays);
+          given_usable = nb::cast<CBool>(usable);
+          ray_data = given_rays.data();
+          usable_data = given_usable.data();
+        }
+        auto points = new_array<double>({p, 3});
+        auto status = new_array<std::int8_t>({p});
+        auto rms = new_array<double>({p});
+        auto worst = new_array<double>({p});
+        auto angle = new_array<double>({p});
+        auto front = new_array<bool>({p});
+        auto views = new_array<std::int64_t>({p});
+        nb::object covariance = nb::none();
+        double* covariance_data = nullptr;
+        if (sigma_px > 0.0) {
+          auto c = new_array<double>({p, 3, 3});
+          covariance_data = c.data();
+          covariance = nb::cast(c);
+        }
+        TriangulationOptions options;
+        options.method = method;
+        options.refine = refine;
+        options.max_iterations = max_iterations;
+        options.min_angle_deg = min_angle_deg;
+        options.max_error_px = max_error_px;
+        options.sigma_px = sigma_px;
+        const TriangulationOutputs out{points.data(), status.data(), rms.data(),
+                                       worst.data(),  angle.data(),  front.data(),
+                                       views.data(),  covariance_data};
+        std::int64_t iterations = 0;
+        {
+          nb::gil_scoped_release release;
+          iterations = triangulate_problem(
+              lens_list, rotations.data(), translations.data(), focal.data(), point_idx.data(),
+              image_idx.data(), pixels.data(), ray_data, usable_data,
+              static_cast<std::int64_t>(m), num_points, options, out);
+        }
+        return nb::make_tuple(points, status, rms, worst, angle, front, views, covariance,
+                              iterations);
+      },
+      nb::arg("lenses"), nb::arg("rotations"), nb::arg("translations"), nb::arg("focal"),
+      nb::arg("point_idx"), nb::arg("image_idx"), nb::arg("pixels"), nb::arg("rays").none(),
+      nb::arg("usable").none(), nb::arg("num_points"), nb::arg("method"), nb::arg("refine"),
+      nb::arg("max_iterations"), nb::arg("min_angle_deg"), nb::arg("max_error_px"),
+      nb::arg("sigma_px"),
+      "triangulate_points of one problem (triangulation/triangulate_problem.h): lenses, one\n"
+      "lens_spec tuple per camera; rotations (C, 3, 3), translations (C, 3) cam_from_world;\n"
+      "focal (C, 2); point_idx, image_idx (M,); pixels (M, 2); rays (M, 3) and usable (M,)\n"
+      "the unprojections, or None where every camera is a pinhole without distortion.\n"
+      "max_error_px, sigma_px <= 0: none. Returns (points (P, 3), status, rms, worst,\n"
+      "angle_deg, in_front, num_views (P,), covariance (P, 3, 3) or None, iterations).");
+
+  m.def(
+      "triangulate_two_view_rays",
+      [](CF64 y1, CF64 y2, CF64 rotation, CF64 translation, int method) {
+        auto points = new_array<double>({y1.shape(0), 3});
+        auto valid = new_array<bool>({y1.shape(0)});
+        {
+          nb::gil_scoped_release release;
+          triangulate_two_view_rays(y1.data(), y2.data(), rows(y1), rotation.data(),
+                                    translation.data(), method, points.data(), valid.data());
+        }
+        return nb::make_tuple(points, valid);
+      },
+      nb::arg("y1"), nb::arg("y2"), nb::arg("rotation"), nb::arg("translation"),
+      nb::arg("method"),
+      "(points (N, 3), valid (N,)) of ray pairs y1, y2 (N, 3) under cam2_from_cam1's rotation\n"
+      "(3, 3) and translation (3,) (triangulation/two_view_rays.h); 0 where not valid.");
 }
 
 }  // namespace camgeo

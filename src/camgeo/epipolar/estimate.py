@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._results import InlierCount, Result
 from camgeo._validation import (
     as_float_arrays,
@@ -27,6 +27,7 @@ from camgeo._validation import (
     check_positive,
     shape_error,
 )
+from camgeo.camera._lens import PINHOLE, lens_spec
 from camgeo.epipolar import _model_selection as selection
 from camgeo.epipolar.decompose import (
     CAM2_FROM_CAM1,
@@ -984,6 +985,88 @@ def _recover_from_rays(essential, rays1, rays2) -> RelativePoseResult:
     return RelativePoseResult(pose, points, valid, True)
 
 
+def _compiled_rays(camera, pixels):
+    """``(rays, valid, intrinsics, has_skew)`` of a pinhole or Kannala-Brandt camera for the
+    compiled recover_relative_pose: rays from its model, or for a pinhole without
+    distortion empty rays and its (5,) intrinsics (the call fills the rays); None otherwise."""
+    model = getattr(camera, "model", camera)
+    spec = lens_spec(model)
+    if spec is None or not np.isfinite(spec[1]).all():
+        return None
+    kind, params, extras = spec
+    if kind == PINHOLE and extras[0] == 0:
+        has_skew = bool(extras[1])
+        intrinsics = np.zeros(5)
+        intrinsics[: 5 if has_skew else 4] = params[: 5 if has_skew else 4]
+        return np.empty((len(pixels), 3)), None, intrinsics, has_skew
+    rays, valid = model.unproject(pixels, check_finite=False)
+    rays, valid = np.asarray(rays, dtype=np.float64), np.asarray(valid, dtype=bool)
+    if not valid.all():
+        rays = np.where(valid[:, None], rays, np.array([0.0, 0.0, 1.0]))
+    return np.ascontiguousarray(rays), valid, None, False
+
+
+def _compiled_recover(essential, pixels1, pixels2, camera1, camera2, inlier_mask):
+    """recover_relative_pose in one compiled call (epipolar/recover_pose.h), or None.
+
+    Taken for float64 NumPy arguments, all finite, of the documented shapes and cameras
+    that camera/lens.h computes; the generic path takes the rest (and raises its errors).
+    tests/epipolar/test_compiled_recover.py holds the two paths to the same results.
+    """
+    kernels = _compiled.fast.epipolar
+    if kernels is None:
+        return None
+    for array in (essential, pixels1, pixels2):
+        if type(array) is not np.ndarray or array.dtype != np.float64:
+            return None
+    n = pixels1.shape[0] if pixels1.ndim == 2 else 0
+    if essential.shape != (3, 3) or pixels1.shape != (n, 2) or pixels2.shape != (n, 2) or n < 1:
+        return None
+    if not (np.isfinite(essential).all() and np.isfinite(pixels1).all()):
+        return None
+    if not np.isfinite(pixels2).all():
+        return None
+    use = np.ones(n, dtype=bool)
+    if inlier_mask is not None:
+        use = np.asarray(inlier_mask, dtype=bool)
+        if use.shape != (n,):
+            return None
+    pixels1, pixels2 = np.ascontiguousarray(pixels1), np.ascontiguousarray(pixels2)
+    first, second = _compiled_rays(camera1, pixels1), _compiled_rays(camera2, pixels2)
+    if first is None or second is None:
+        return None
+    for valid in (first[1], second[1]):
+        if valid is not None:
+            use = use & valid
+    points, in_front = np.empty((n, 3)), np.empty(n, dtype=bool)
+    rotation, translation = np.empty((3, 3)), np.empty(3)
+    count = kernels.recover_relative_pose(
+        np.ascontiguousarray(essential),
+        pixels1,
+        pixels2,
+        first[0],
+        second[0],
+        np.ascontiguousarray(use),
+        first[2],
+        first[3],
+        second[2],
+        second[3],
+        points,
+        in_front,
+        rotation,
+        translation,
+    )
+    if count == 0:
+        reason = (
+            "no decomposition puts any point in front of both cameras"
+            if use.any()
+            else "no usable correspondence"
+        )
+        return RelativePoseResult(None, points, in_front, False, reason)
+    pose = Pose._trusted(rotation, translation, CAM2_FROM_CAM1)
+    return RelativePoseResult(pose, points, in_front, True)
+
+
 def recover_relative_pose(
     essential: Any,
     pixels1: Any,
@@ -1031,9 +1114,12 @@ def recover_relative_pose(
     >>> np.round(result.cam2_from_cam1.translation, 9) + 0.0, result.num_in_front
     (array([-1.,  0.,  0.]), 30)
     """
+    camera2 = camera1 if camera2 is None else camera2
+    compiled = _compiled_recover(essential, pixels1, pixels2, camera1, camera2, inlier_mask)
+    if compiled is not None:
+        return compiled
     _, (e,), _ = as_float_arrays({"essential": (essential, "(3, 3)")}, xp=_backend.numpy_xp)
     p1, p2 = _pairs(pixels1, pixels2, 1, check_finite)
-    camera2 = camera1 if camera2 is None else camera2
     rays1, ok1, _ = _camera_rays("camera1", camera1, p1)
     rays2, ok2, _ = _camera_rays("camera2", camera2, p2)
     use = ok1 & ok2

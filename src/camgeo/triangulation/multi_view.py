@@ -19,7 +19,8 @@ import numpy as np
 from camgeo import _backend, _compiled
 from camgeo._results import Result
 from camgeo._validation import check_choice, check_open_interval, check_positive
-from camgeo.camera.camera import as_camera_list
+from camgeo.camera._lens import PINHOLE, lens_spec
+from camgeo.camera.camera import Camera, as_camera_list
 from camgeo.observations import Observations
 from camgeo.triangulation.refine import (
     Views,
@@ -222,6 +223,11 @@ def triangulate_points(
         if covariance_sigma_px is None
         else check_positive("covariance_sigma_px", covariance_sigma_px)
     )
+    compiled = _compiled_triangulate(
+        cameras, observations, method, refine, max_iterations, min_angle, max_error, sigma
+    )
+    if compiled is not None:
+        return compiled
     camera_list = as_camera_list("cameras", cameras, observations.num_images)
     rotations, translations, focal = _camera_arrays(camera_list)
     centres = -np.einsum("cji,cj->ci", rotations, translations)  # -R^T t
@@ -290,6 +296,83 @@ def triangulate_points(
         refined=refine,
         num_iterations=iterations,
     )
+
+
+def _compiled_triangulate(
+    cameras, observations, method, refine, max_iterations, min_angle, max_error, sigma
+) -> TriangulationResult | None:
+    """triangulate_points in one compiled call (triangulation/triangulate_problem.h), or None.
+
+    Taken for a list or tuple of unbatched cameras, one per image, whose models camera/lens.h
+    computes, with finite float64 NumPy parameters and poses; the generic path takes the rest
+    (and raises its errors). The pixels are unprojected by each model here, except where every
+    camera is a pinhole without distortion (then in the same call). The same steps on the same
+    kernels (tests/triangulation/test_compiled_triangulation.py holds the paths together).
+    """
+    kernels = _compiled.fast.triangulation
+    if kernels is None or type(cameras) not in (list, tuple):
+        return None
+    count = len(cameras)
+    if count != observations.num_images:
+        return None
+    specs = []
+    rotations, translations, focal = (
+        np.empty((count, 3, 3)),
+        np.empty((count, 3)),
+        np.empty((count, 2)),
+    )
+    lens_free = True
+    for i, camera in enumerate(cameras):
+        spec = lens_spec(camera.model) if type(camera) is Camera else None
+        if spec is None or not np.isfinite(spec[1]).all():
+            return None
+        rotation, translation = camera.cam_from_world.rotation, camera.cam_from_world.translation
+        if type(rotation) is not np.ndarray or type(translation) is not np.ndarray:
+            return None
+        if rotation.shape != (3, 3) or translation.shape != (3,):
+            return None
+        rotations[i], translations[i], focal[i] = rotation, translation, spec[1][:2]
+        specs.append(spec)
+        lens_free = lens_free and spec[0] == PINHOLE and spec[2][0] == 0
+    if not (np.isfinite(rotations).all() and np.isfinite(translations).all()):
+        return None
+    point_idx, image_idx, pixels = (
+        observations.point_idx,
+        observations.image_idx,
+        observations.pixels,
+    )
+    rays = usable = None
+    if not lens_free:
+        image_order, image_offsets = kernels.group_by_index(image_idx, count)
+        rays, usable = _unproject(cameras, pixels, image_order, image_offsets)
+    code = {"linear": kernels.METHOD_LINEAR, "midpoint": kernels.METHOD_MIDPOINT}.get(
+        method, kernels.METHOD_OPTIMAL
+    )
+    points, status, rms, worst, angle, in_front, num_views, covariance, iterations = (
+        kernels.triangulate_problem(
+            specs,
+            rotations,
+            translations,
+            focal,
+            point_idx,
+            image_idx,
+            pixels,
+            rays,
+            usable,
+            observations.num_points,
+            code,
+            refine,
+            int(max_iterations),
+            min_angle,
+            0.0 if max_error is None else max_error,
+            0.0 if sigma is None else sigma,
+        )
+    )
+    valid = status == _OK
+    return TriangulationResult(
+        points, valid, status, rms, worst, angle, in_front, num_views, covariance, method,
+        refine, iterations,
+    )  # fmt: skip
 
 
 def _nonnegative_angle(value: Any) -> float:

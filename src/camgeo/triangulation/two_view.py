@@ -114,12 +114,17 @@ def triangulate_rays(y1, y2, rotation, translation, method="linear"):
     """The unchecked kernel of :func:`triangulate_two_view` (NumPy arrays, one pose).
 
     The points come from the compiled kernel of :func:`~camgeo.triangulation.triangulate_points`
-    (camera 1 as the world, camera 2 at ``cam2_from_cam1``).
+    (camera 1 as the world, camera 2 at ``cam2_from_cam1``), assembled here inside
+    ``_compiled.references()``, else in one compiled call.
     """
-    kernels = _compiled.core("triangulation")
     y1, y2 = np.ascontiguousarray(y1, np.float64), np.ascontiguousarray(y2, np.float64)
     rotation = np.ascontiguousarray(rotation, np.float64)
     translation = np.ascontiguousarray(translation, np.float64)
+    kernels = _compiled.fast.triangulation
+    if kernels is not None:  # the steps below in one call (triangulation/two_view_rays.h)
+        code = kernels.METHOD_MIDPOINT if method == "midpoint" else kernels.METHOD_LINEAR
+        return kernels.triangulate_two_view_rays(y1, y2, rotation, translation, code)
+    kernels = _compiled.core("triangulation")
     n = len(y1)
     rotations = np.stack([np.eye(3), rotation])
     centres = np.stack([np.zeros(3), -rotation.T @ translation])

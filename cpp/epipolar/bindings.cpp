@@ -1,7 +1,10 @@
 // Bindings of the epipolar room (camgeo._core.epipolar): the two-view minimal solvers,
-// scores and refits of camgeo.epipolar.estimators. Shapes as the docstrings say, arrays
+// scores and refits of camgeo.epipolar.estimators, and find_homography whole. Shapes as the docstrings say, arrays
 // C-contiguous float64 / int64 / bool, checked by the Python side.
+#include <algorithm>
+
 #include "common/ndarray.h"
+#include "epipolar/find_homography.h"
 #include "epipolar/fundamental_7pt.h"
 #include "epipolar/homography_4pt.h"
 #include "epipolar/real_roots.h"
@@ -161,6 +164,43 @@ void bind_epipolar(nb::module_& m) {
       "Levenberg-Marquardt of E = u diag(1, 1, 0) v^T / sqrt(2) (u, v (3, 3), updated) on the\n"
       "signed Sampson errors of rays (N, 3) weighted by sqrt_weights (N,); rot_steps\n"
       "(6, 2, 3, 3). Writes E (3, 3) to out.");
+
+  m.def(
+      "find_homography",
+      [](CF64 pixels1, CF64 pixels2, double threshold, double confidence,
+         std::int64_t max_iterations, std::uint64_t seed, Bool mask, F64 model,
+         Bool inlier_mask, F64 homography) {
+        FindHomographyOptions options;
+        options.threshold = threshold;
+        options.confidence = confidence;
+        options.max_iterations = max_iterations;
+        options.seed = seed;
+        const auto n = static_cast<std::int64_t>(pixels1.shape(0));
+        FindHomographyReport r;
+        {
+          nb::gil_scoped_release release;
+          r = find_homography(pixels1.data(), pixels2.data(), n, options);
+          std::copy(r.ransac.mask.begin(), r.ransac.mask.end(), mask.data());
+          std::copy(r.ransac.model.h, r.ransac.model.h + 9, model.data());
+          std::copy(r.inlier_mask.begin(), r.inlier_mask.end(), inlier_mask.data());
+          std::copy(r.homography.h, r.homography.h + 9, homography.data());
+        }
+        const auto& q = r.ransac;
+        return nb::make_tuple(static_cast<int>(r.failure), r.distinct, r.total_distinct,
+                              r.distinct_log10_nfa, r.p0, r.rms_error, q.found, q.num_inliers,
+                              q.score, q.raw_inliers, q.drawn, q.num_models, q.num_degenerate,
+                              q.num_rejected, q.num_lo, q.exhaustive, q.needed);
+      },
+      nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("threshold"), nb::arg("confidence"),
+      nb::arg("max_iterations"), nb::arg("seed"), nb::arg("mask"), nb::arg("model"),
+      nb::arg("inlier_mask"), nb::arg("homography"),
+      "find_homography on pixels1, pixels2 (N, 2), N >= 4, finite (epipolar/find_homography.h):\n"
+      "the threshold (px), confidence, most samples and a seed; fills mask (N,) and model\n"
+      "(3, 3) (the search's inliers and best model), inlier_mask (N,) and homography (3, 3)\n"
+      "(the final fit's, scaled; all False on failure). Returns\n"
+      "(failure, distinct, total_distinct, distinct_log10_nfa, p0, rms_error, found,\n"
+      "num_inliers, score, raw_inliers, drawn, num_models, num_degenerate, num_rejected,\n"
+      "num_lo, exhaustive, needed).");
 
   m.def(
       "real_roots",

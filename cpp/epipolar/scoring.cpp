@@ -55,16 +55,7 @@ struct Transfer {
     den = 0.0;
   }
   double error(const double* h, std::int64_t idx) const {
-    const double x = p.data1[2 * idx], y = p.data1[2 * idx + 1];
-    const double u = h[0] * x + h[1] * y + h[2];
-    const double v = h[3] * x + h[4] * y + h[5];
-    const double w = h[6] * x + h[7] * y + h[8];
-    if (std::abs(w) > 1e-12 * std::max(std::abs(u), std::max(std::abs(v), std::abs(w)))) {
-      const double dx = u / w - p.data2[2 * idx];
-      const double dy = v / w - p.data2[2 * idx + 1];
-      return dx * dx + dy * dy;
-    }
-    return kInf;
+    return transfer_error(h, p.data1 + 2 * idx, p.data2 + 2 * idx);
   }
 };
 

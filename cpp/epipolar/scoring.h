@@ -23,7 +23,10 @@
 // Preconditions: models (M, 3, 3), pixels (N, 2), rays (N, 3), indices in [0, N).
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <limits>
 
 namespace camgeo::epipolar {
 
@@ -40,6 +43,20 @@ struct PairSet {
   const std::int64_t* indices;
   std::int64_t num_indices;
 };
+
+// The squared transfer error |H x1 / w - x2|^2 of one pair, x1 and x2 (2,) pixels; inf
+// where |w| <= 1e-12 max |H x1| (the residual of transfer_score and transfer_errors).
+inline double transfer_error(const double* h, const double* x1, const double* x2) {
+  const double u = h[0] * x1[0] + h[1] * x1[1] + h[2];
+  const double v = h[3] * x1[0] + h[4] * x1[1] + h[5];
+  const double w = h[6] * x1[0] + h[7] * x1[1] + h[8];
+  if (std::abs(w) > 1e-12 * std::max(std::abs(u), std::max(std::abs(v), std::abs(w)))) {
+    const double dx = u / w - x2[0];
+    const double dy = v / w - x2[1];
+    return dx * dx + dy * dy;
+  }
+  return std::numeric_limits<double>::infinity();
+}
 
 void sampson_score(const double* models, std::int64_t num_models, const PairSet& pairs,
                    double t2, double bound, std::int64_t* counts, double* costs);

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from camgeo import _backend
+from camgeo._compiled import fast
 from camgeo._results import InlierCount, Result
 from camgeo._validation import (
     as_float_arrays,
@@ -42,7 +43,14 @@ from camgeo.epipolar.estimators import (
     refine_essential,
 )
 from camgeo.lie.se3 import Pose
-from camgeo.robust._ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
+from camgeo.pose.estimate import _seed
+from camgeo.robust._ransac import (
+    ESTIMATOR_MAX_LOG10_NFA,
+    RansacResult,
+    SearchOutcome,
+    _log10_nfa,
+    ransac,
+)
 from camgeo.triangulation.two_view import triangulate_rays
 
 __all__ = [
@@ -431,22 +439,31 @@ def _few_distinct(estimator, result, p1, p2, mask, threshold_px) -> str:
     radius = _DISTINCT_RADIUS * threshold_px
     count = _distinct_count(p1[mask], p2[mask], radius)
     needed = estimator.sample_size + 1
+    inliers = int(np.count_nonzero(mask))
     if count < needed:
-        return (
-            f"the {int(np.count_nonzero(mask))} inliers are {count} distinct pairs (the others "
-            f"repeat them within {radius:g} px): at least {needed} are needed"
-        )
-    if count == int(np.count_nonzero(mask)):
+        return _distinct_reason(inliers, count, needed, radius)
+    if count == inliers:
         return ""
     total = _distinct_count(p1, p2, radius)
     p0 = min(max(float(estimator.chance_inlier_probability(threshold_px)), 0.0), 1.0)
     log10_nfa = _log10_nfa(count, total, estimator.sample_size, p0, result.num_models)
     if log10_nfa > ESTIMATOR_MAX_LOG10_NFA:
-        return (
-            f"the {int(np.count_nonzero(mask))} inliers are {count} distinct pairs of {total}, "
-            f"what chance gives (log10 NFA {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
-        )
+        return _distinct_reason(inliers, count, needed, radius, total, log10_nfa)
     return ""
+
+
+def _distinct_reason(inliers, count, needed, radius, total=None, log10_nfa=None) -> str:
+    """The reason of :func:`_few_distinct`: too few distinct pairs, or (with ``total``, the
+    distinct pairs of all, and the ``log10_nfa`` of ``count`` of them) what chance gives."""
+    if total is None:
+        return (
+            f"the {inliers} inliers are {count} distinct pairs (the others "
+            f"repeat them within {radius:g} px): at least {needed} are needed"
+        )
+    return (
+        f"the {inliers} inliers are {count} distinct pairs of {total}, "
+        f"what chance gives (log10 NFA {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
+    )
 
 
 def _identical(p1, p2) -> bool:
@@ -515,6 +532,10 @@ def find_homography(
     """
     p1, p2 = _pairs(pixels1, pixels2, 4, check_finite)
     threshold_px, options = _ransac_options(threshold_px, confidence, max_iterations)
+    if _takes_compiled_path(pixels1, pixels2, p1, p2, max_iterations, check_finite):
+        return _compiled_homography(
+            p1, p2, threshold_px, options["confidence"], max_iterations, rng
+        )
     n = len(p1)
     estimator = HomographyEstimator(p1, p2)
     result = ransac(estimator, threshold_px, rng=rng, **options)
@@ -523,13 +544,103 @@ def find_homography(
         return HomographyResult(
             None, np.zeros(n, dtype=bool), np.inf, False, result.reason, **honesty
         )
-    h, mask = result.model, result.inlier_mask
+    h, mask = _final_homography(estimator, result.model, result.inlier_mask, threshold_px)
     few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
     if few:
         return HomographyResult(None, np.zeros(n, dtype=bool), np.inf, False, few, **honesty)
     errors = estimator.squared_errors(h[None])[0]
     rms = float(np.sqrt(np.mean(errors[mask])))
     return HomographyResult(h / h[2, 2] if abs(h[2, 2]) > 1e-12 else h, mask, rms, True, **honesty)
+
+
+# The final fit: the DLT refitted to the inliers while that lowers the MSAC cost, until the
+# inliers stop changing (a model that is the DLT of its own inliers), at most these many
+# times. The search's local optimization stops after a few refits, wherever its sample
+# led; this carries the model on to the fit of its inliers, which does not depend on the
+# samples drawn.
+_FINAL_H_ROUNDS = 10
+
+
+def _final_homography(estimator, model, mask, threshold_px):
+    """``(H, inliers)``: the search's ``model`` refitted to its inliers ``mask`` (see above)."""
+    t2 = threshold_px**2
+    cost = float(np.sum(np.fmin(estimator.squared_errors(model[None])[0], t2)))
+    for _ in range(_FINAL_H_ROUNDS):
+        inliers = np.flatnonzero(mask)
+        refit = estimator.refine(model, inliers) if len(inliers) > estimator.sample_size else None
+        if refit is None:
+            break
+        errors = estimator.squared_errors(refit[None])[0]
+        refit_cost = float(np.sum(np.fmin(errors, t2)))
+        if not refit_cost < cost:
+            break
+        model, cost, previous, mask = refit, refit_cost, mask, errors < t2
+        if np.array_equal(mask, previous):
+            break
+    return model, mask
+
+
+def _takes_compiled_path(pixels1, pixels2, p1, p2, max_iterations, check_finite) -> bool:
+    """Whether find_homography runs in one compiled call: NumPy float64 pixels, the kernels
+    loaded (not inside ``_compiled.references()``) and options the generic path accepts
+    (else it raises, or reports non-finite pixels, as it does)."""
+    if fast.epipolar is None:
+        return False
+    for given in (pixels1, pixels2):
+        if type(given) is not np.ndarray or given.dtype != np.float64:
+            return False
+    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int | np.integer):
+        return False
+    if max_iterations < 1:
+        return False
+    return check_finite or bool(np.isfinite(p1).all() and np.isfinite(p2).all())
+
+
+# The failure codes of camgeo._core.epipolar.find_homography (epipolar/find_homography.h).
+_H_RANSAC, _H_FEW_DISTINCT, _H_CHANCE_DISTINCT = 1, 2, 3
+
+
+def _compiled_homography(p1, p2, threshold_px, confidence, max_iterations, rng):
+    """find_homography in one compiled call (epipolar/find_homography.h): the same steps and
+    rules as the generic path (tests/epipolar/test_compiled_homography.py holds the two to
+    the same results); the reasons and the RansacResult are written here."""
+    seed = _seed(rng)
+    n = len(p1)
+    mask, inlier_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    model, homography = np.empty((3, 3)), np.empty((3, 3))
+    failure, distinct, total, distinct_nfa, p0, rms, found, *counts = fast.epipolar.find_homography(
+        np.ascontiguousarray(p1),
+        np.ascontiguousarray(p2),
+        threshold_px,
+        confidence,
+        int(max_iterations),
+        seed,
+        mask,
+        model,
+        inlier_mask,
+        homography,
+    )
+    search = SearchOutcome(model if found else None, mask, *counts, p0, 4)
+    result = search.result(
+        confidence,
+        max_iterations,
+        0,
+        min_inliers=HomographyEstimator.sample_size + 1,
+        max_log10_nfa=ESTIMATOR_MAX_LOG10_NFA,
+        require_confidence=True,
+    )
+    honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
+    no_inliers = np.zeros(n, dtype=bool)
+    if failure == _H_RANSAC or not result.success:
+        reason = result.reason or "the robust search found no significant homography"
+        return HomographyResult(None, no_inliers, np.inf, False, reason, **honesty)
+    if failure:
+        radius, needed = _DISTINCT_RADIUS * threshold_px, HomographyEstimator.sample_size + 1
+        args = () if failure == _H_FEW_DISTINCT else (total, distinct_nfa)
+        inliers = int(np.count_nonzero(inlier_mask))
+        reason = _distinct_reason(inliers, distinct, needed, radius, *args)
+        return HomographyResult(None, no_inliers, np.inf, False, reason, **honesty)
+    return HomographyResult(homography, inlier_mask, rms, True, **honesty)
 
 
 # Essential -----------------------------------------------------------------------------------

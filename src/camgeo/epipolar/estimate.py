@@ -516,7 +516,9 @@ def find_homography(
     -----
     Samples and refits use :func:`camgeo.homogeneous.homography_dlt`
     (normalized DLT, batched over samples); the final model is the DLT on
-    all inliers when it lowers the MSAC cost.
+    all inliers, refitted while that lowers the MSAC cost until the inliers
+    stop changing. NumPy float64 pixels run in one compiled call
+    (``cpp/epipolar/find_homography.h``), with the same rules.
 
     Examples
     --------

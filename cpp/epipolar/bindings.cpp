@@ -1,7 +1,11 @@
 // Bindings of the epipolar room (camgeo._core.epipolar): the two-view minimal solvers,
-// scores and refits of camgeo.epipolar.estimators. Shapes as the docstrings say, arrays
-// C-contiguous float64 / int64 / bool, checked by the Python side.
+// scores and refits of camgeo.epipolar.estimators, and find_fundamental_matrix in one call.
+// Shapes as the docstrings say, arrays C-contiguous float64 / int64 / bool, checked by the
+// Python side.
+#include <algorithm>
+
 #include "common/ndarray.h"
+#include "epipolar/find_fundamental.h"
 #include "epipolar/fundamental_7pt.h"
 #include "epipolar/homography_4pt.h"
 #include "epipolar/real_roots.h"
@@ -183,6 +187,51 @@ void bind_epipolar(nb::module_& m) {
       nb::arg("a"), nb::arg("values"), nb::arg("vectors"),
       "numpy.linalg.eigh of a symmetric a (n, n), n <= 9, by cyclic Jacobi: values (n,)\n"
       "ascending, vectors (n, n) by columns; False for n > 9. For tests.");
+  m.def(
+      "find_fundamental_matrix",
+      [](CF64 pixels1, CF64 pixels2, double threshold, double confidence,
+         std::int64_t max_iterations, double lo_threshold_factor, std::int64_t lo_inner_samples,
+         double chance_probability, std::int64_t min_samples, std::uint64_t seed,
+         F64 ransac_model, Bool ransac_mask,
+         F64 fundamental, Bool mask, F64 errors) {
+        const auto n = static_cast<std::int64_t>(pixels1.shape(0));
+        FindFundamentalOptions options;
+        options.threshold = threshold;
+        options.confidence = confidence;
+        options.max_iterations = max_iterations;
+        options.lo_threshold_factor = lo_threshold_factor;
+        options.lo_inner_samples = lo_inner_samples;
+        options.chance_probability = chance_probability;
+        options.min_samples = min_samples;
+        options.seed = seed;
+        FindFundamentalReport r;
+        {
+          nb::gil_scoped_release release;
+          r = find_fundamental(pixels1.data(), pixels2.data(), n, options);
+          std::copy(r.ransac.model.f, r.ransac.model.f + 9, ransac_model.data());
+          std::copy(r.fundamental.f, r.fundamental.f + 9, fundamental.data());
+          for (std::int64_t i = 0; i < n; ++i) {
+            ransac_mask.data()[i] = r.ransac.mask[i];
+            mask.data()[i] = r.mask[i];
+            errors.data()[i] = r.errors[i];
+          }
+        }
+        const auto& q = r.ransac;
+        return nb::make_tuple(q.found, q.num_inliers, q.score, q.raw_inliers, q.drawn,
+                              q.num_models, q.num_degenerate, q.num_rejected, q.num_lo,
+                              q.exhaustive, q.needed, r.valid);
+      },
+      nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("threshold"), nb::arg("confidence"),
+      nb::arg("max_iterations"), nb::arg("lo_threshold_factor"), nb::arg("lo_inner_samples"),
+      nb::arg("chance_probability"), nb::arg("min_samples"), nb::arg("seed"),
+      nb::arg("ransac_model"), nb::arg("ransac_mask"), nb::arg("fundamental"), nb::arg("mask"),
+      nb::arg("errors"),
+      "find_fundamental_matrix's search and final fit on pixels (N, 2), N >= 7\n"
+      "(epipolar/find_fundamental.h), drawing at least min_samples samples: fills the search's\n"
+      "model (3, 3) and inliers (N,), the final F (3, 3), its inliers (N,) and squared Sampson\n"
+      "distances (N,). Returns (found, num_inliers, score, raw_inliers, drawn, num_models,\n"
+      "num_degenerate, num_rejected, num_lo, exhaustive, needed, valid): the search's counts,\n"
+      "and whether the 8-point fit of the inliers is non-degenerate.");
 }
 
 }  // namespace camgeo

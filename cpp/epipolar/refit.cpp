@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 #include <utility>
+#include <vector>
 
 #include "epipolar/small_linalg.h"
 #include "epipolar/tolerances.h"
@@ -165,6 +167,19 @@ bool homography_refit(const double* pixels1, const double* pixels2,
   const double div = std::abs(h22) > kHomographyRtol * norm ? h22 : std::copysign(norm, h22);
   for (int i = 0; i < 9; ++i) out[i] /= div;
   return valid;
+}
+
+void hartley_normalize(const double* points, std::int64_t n, double* normalized, double* t) {
+  std::vector<std::int64_t> all(n);
+  std::iota(all.begin(), all.end(), std::int64_t{0});
+  const Hartley h = hartley_subset(points, all.data(), n);
+  for (std::int64_t i = 0; i < n; ++i) {
+    normalized[2 * i] = (points[2 * i] - h.cx) * h.scale;
+    normalized[2 * i + 1] = (points[2 * i + 1] - h.cy) * h.scale;
+  }
+  const double matrix[9] = {h.scale, 0.0, -h.cx * h.scale, 0.0, h.scale, -h.cy * h.scale,
+                            0.0,     0.0, 1.0};
+  std::copy(matrix, matrix + 9, t);
 }
 
 void symmetric_eigh(const double* a, int n, double* values, double* vectors) {

@@ -27,6 +27,11 @@ bool fundamental_refit(const double* pixels1, const double* pixels2,
 bool homography_refit(const double* pixels1, const double* pixels2,
                       const std::int64_t* indices, std::int64_t num_indices, double* out);
 
+// The Hartley normalization of pixels (n, 2), as camgeo.epipolar.fundamental_8pt's
+// hartley_normalization: normalized (n, 2) = T [points; 1] with T (3, 3) moving the
+// centroid to the origin and the mean distance to it to sqrt(2) (scale 1 where it is 0).
+void hartley_normalize(const double* points, std::int64_t n, double* normalized, double* t);
+
 // numpy.linalg.eigh of a small symmetric a (n x n, n <= 9; a is kept) by Jacobi (tests).
 void symmetric_eigh(const double* a, int n, double* values, double* vectors);
 

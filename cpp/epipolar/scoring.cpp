@@ -17,16 +17,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 struct Sampson {
   const PairSet& p;
   void parts(const double* f, std::int64_t idx, double& num, double& den) const {
-    const double x1 = p.data1[2 * idx], y1 = p.data1[2 * idx + 1];
-    const double x2 = p.data2[2 * idx], y2 = p.data2[2 * idx + 1];
-    const double a2 = f[0] * x1 + f[1] * y1 + f[2];
-    const double b2 = f[3] * x1 + f[4] * y1 + f[5];
-    const double c2 = f[6] * x1 + f[7] * y1 + f[8];
-    const double a1 = f[0] * x2 + f[3] * y2 + f[6];
-    const double b1 = f[1] * x2 + f[4] * y2 + f[7];
-    const double e = a2 * x2 + b2 * y2 + c2;
-    num = e * e;
-    den = a2 * a2 + b2 * b2 + a1 * a1 + b1 * b1;
+    sampson_parts(f, p.data1 + 2 * idx, p.data2 + 2 * idx, &num, &den);
   }
   double error(const double* f, std::int64_t idx) const {
     double num, den;

@@ -48,6 +48,21 @@ void transfer_score(const double* models, std::int64_t num_models, const PairSet
 void ray_sampson_score(const double* models, std::int64_t num_models, const PairSet& pairs,
                        double t2, double bound, std::int64_t* counts, double* costs);
 
+// The numerator e^2 and denominator of the squared Sampson distance of one pair of pixels
+// p1, p2 (2,) under F (3, 3): the formula of sampson_score and sampson_errors.
+inline void sampson_parts(const double* f, const double* p1, const double* p2, double* num,
+                          double* den) {
+  const double x1 = p1[0], y1 = p1[1], x2 = p2[0], y2 = p2[1];
+  const double a2 = f[0] * x1 + f[1] * y1 + f[2];
+  const double b2 = f[3] * x1 + f[4] * y1 + f[5];
+  const double c2 = f[6] * x1 + f[7] * y1 + f[8];
+  const double a1 = f[0] * x2 + f[3] * y2 + f[6];
+  const double b1 = f[1] * x2 + f[4] * y2 + f[7];
+  const double e = a2 * x2 + b2 * y2 + c2;
+  *num = e * e;
+  *den = a2 * a2 + b2 * b2 + a1 * a1 + b1 * b1;
+}
+
 // Squared residuals out (M, n) of the models on the pairs `indices` (n,).
 void sampson_errors(const double* models, std::int64_t num_models, const PairSet& pairs,
                     double* out);

@@ -12,6 +12,13 @@
 // stopping at the confidence. The Python side reads the report into a RansacResult (its
 // reasons, the test against chance).
 //
+// The wide local optimization of _ransac.py's _local_optimization, where the options ask
+// for it and chance cannot explain the hypothesis (log10 NFA < 0 with the estimator's
+// chance inlier probability): first lo_inner_samples minimal samples among the points
+// within lo_threshold_factor thresholds (Chum et al.'s inner RANSAC, the best by MSAC cost
+// seeds the refits when it beats the hypothesis), then refits to the points within a
+// threshold shrinking from lo_threshold_factor thresholds to one, then the LO' refits.
+//
 // An Estimator provides: kSampleSize, kMaxModels, a Model type; num_data();
 // solve(const std::int64_t* sample, Model* models) -> the number of models;
 // squared_error(const Model&, std::int64_t i) (inf where a point cannot be an inlier);
@@ -34,6 +41,14 @@ struct RansacOptions {
   double confidence = 0.9999;
   std::int64_t max_iterations = 10000;
   std::uint64_t seed = 0;
+  // The wide local optimization (1 and 0: LO' alone), and the chance inlier probability
+  // that gates it (negative: the estimator gives none, the gate is open).
+  double lo_threshold_factor = 1.0;
+  std::int64_t lo_inner_samples = 0;
+  double chance_probability = -1.0;
+  // Samples drawn at least (the generic loop draws a first batch of 64 before it can
+  // stop), within max_iterations.
+  std::int64_t min_samples = 0;
 };
 
 template <typename Model>
@@ -69,6 +84,7 @@ class LoMsac {
   static constexpr int kM = Estimator::kSampleSize;
   static constexpr std::int64_t kExhaustive = 300;
   static constexpr int kLoIterations = 4;
+  static constexpr int kLoWideIterations = 2;
   static constexpr double kSameBasin = 0.95;
   static constexpr double kBailOutAlpha = 1e-3;
 
@@ -90,8 +106,9 @@ class LoMsac {
     } else {
       std::int64_t sample[kM];
       while (report_.drawn < options_.max_iterations &&
-             static_cast<double>(report_.drawn) < report_.needed) {
-        draw(sample);
+             (report_.drawn < options_.min_samples ||
+              static_cast<double>(report_.drawn) < report_.needed)) {
+        draw(sample, n_);
         consider(sample);
       }
     }
@@ -105,11 +122,12 @@ class LoMsac {
     return std::round(c);
   }
 
-  // m distinct indices: the k-th uniform among the n - k not taken (sampling.h's shift).
-  void draw(std::int64_t* sample) {
+  // m distinct indices in [0, population): the k-th uniform among the population - k not
+  // taken (sampling.h's shift).
+  void draw(std::int64_t* sample, std::int64_t population) {
     std::int64_t taken[kM];
     for (int k = 0; k < kM; ++k) {
-      std::int64_t r = random_.below(n_ - k);
+      std::int64_t r = random_.below(population - k);
       int j = 0;
       while (j < k && r >= taken[j]) {
         ++r;
@@ -172,7 +190,7 @@ class LoMsac {
       } else {
         mask_of(model, &mask);
       }
-      if (!same_basin(mask)) changed |= optimize_locally(model, score, std::move(mask));
+      if (!same_basin(mask)) changed |= optimize_locally(model, inliers, score, std::move(mask));
     }
     if (most_raw) {
       report_.raw_inliers = inliers;
@@ -226,18 +244,6 @@ class LoMsac {
     }
   }
 
-  // The MSAC score of `model` over every point, and its inliers.
-  double score_all(const Model& model, std::vector<bool>* mask) {
-    double cost = 0.0;
-    mask->assign(n_, false);
-    for (std::int64_t i = 0; i < n_; ++i) {
-      const double e = estimator_.squared_error(model, i);
-      (*mask)[i] = e < t2_;
-      cost += std::fmin(e, t2_);
-    }
-    return cost;
-  }
-
   void mask_of(const Model& model, std::vector<bool>* mask) {
     mask->assign(n_, false);
     for (std::int64_t i = 0; i < n_; ++i) (*mask)[i] = estimator_.squared_error(model, i) < t2_;
@@ -253,28 +259,60 @@ class LoMsac {
     return static_cast<double>(shared) >= kSameBasin * static_cast<double>(count);
   }
 
-  // LO': refits to the inliers while the MSAC cost decreases; whether the result became
-  // the best model.
-  bool optimize_locally(Model model, double score, std::vector<bool> mask) {
+  // The local optimization of a hypothesis with `count` raw inliers (_ransac.py's
+  // _local_optimization): the inner samples and wide refits where the options ask for
+  // them and chance cannot explain the hypothesis, then LO' (refits to the inliers while
+  // the MSAC cost decreases); whether the result became the best model.
+  bool optimize_locally(Model model, std::int64_t count, double score, std::vector<bool> mask) {
+    double factor = options_.lo_threshold_factor;
+    std::int64_t inner = options_.lo_inner_samples;
+    if ((factor != 1.0 || inner != 0) && options_.chance_probability >= 0.0) {
+      const double p0 = std::min(options_.chance_probability, 1.0);
+      if (log10_nfa(count, n_, kM, p0, report_.num_models) >= 0.0) {
+        factor = 1.0;
+        inner = 0;
+      }
+    }
+    Model current = model;
+    std::vector<double> current_errors;
+    if (factor > 1.0 || inner > 0) errors_of(current, &current_errors);
+    if (inner > 0 && inner_samples(inner, factor, &model, &score, &mask, &current_errors)) {
+      current = model;
+    }
+    const int steps = factor <= 1.0 ? kLoIterations : kLoIterations + kLoWideIterations;
     std::vector<std::int64_t> inliers;
-    std::vector<bool> candidate_mask;
-    for (int step = 0; step < kLoIterations; ++step) {
+    std::vector<double> candidate_errors;
+    for (int step = 0; step < steps; ++step) {
+      const double k = std::max(factor + (1.0 - factor) * step / kLoWideIterations, 1.0);
+      const bool wide = k > 1.0;
       inliers.clear();
-      for (std::int64_t i = 0; i < n_; ++i) {
-        if (mask[i]) inliers.push_back(i);
+      if (wide) {
+        for (std::int64_t i = 0; i < n_; ++i) {
+          if (current_errors[i] < k * k * t2_) inliers.push_back(i);
+        }
+      } else {
+        current = model;
+        for (std::int64_t i = 0; i < n_; ++i) {
+          if (mask[i]) inliers.push_back(i);
+        }
       }
       if (static_cast<std::int64_t>(inliers.size()) <= kM) break;
       Model candidate;
-      if (!estimator_.refine(model, inliers.data(), static_cast<std::int64_t>(inliers.size()),
+      if (!estimator_.refine(current, inliers.data(), static_cast<std::int64_t>(inliers.size()),
                              &candidate)) {
         break;
       }
-      const double candidate_score = score_all(candidate, &candidate_mask);
-      if (!(candidate_score < score)) break;
-      model = candidate;
-      score = candidate_score;
-      mask.swap(candidate_mask);
-      ++report_.num_lo;
+      const double candidate_score = errors_of(candidate, &candidate_errors);
+      current = candidate;
+      current_errors.swap(candidate_errors);
+      if (candidate_score < score) {
+        model = candidate;
+        score = candidate_score;
+        for (std::int64_t i = 0; i < n_; ++i) mask[i] = current_errors[i] < t2_;
+        ++report_.num_lo;
+      } else if (!wide) {
+        break;
+      }
     }
     lo_mask_ = mask;
     if (score < report_.score) {
@@ -285,6 +323,59 @@ class LoMsac {
       return true;
     }
     return false;
+  }
+
+  // The inner RANSAC: `inner` minimal samples among the points within `factor` thresholds
+  // of the current model (errors), scored on every point; the best, where it beats *score,
+  // replaces the model, its score, mask and errors (true).
+  bool inner_samples(std::int64_t inner, double factor, Model* model, double* score,
+                     std::vector<bool>* mask, std::vector<double>* errors) {
+    std::vector<std::int64_t> pool;
+    for (std::int64_t i = 0; i < n_; ++i) {
+      if ((*errors)[i] < factor * factor * t2_) pool.push_back(i);
+    }
+    const auto size = static_cast<std::int64_t>(pool.size());
+    if (size <= kM) return false;
+    bool found = false;
+    double best = *score;
+    Model chosen;
+    std::int64_t local[kM], sample[kM];
+    Model models[Estimator::kMaxModels];
+    for (std::int64_t s = 0; s < inner; ++s) {
+      draw(local, size);
+      for (int k = 0; k < kM; ++k) sample[k] = pool[local[k]];
+      const int count = estimator_.solve(sample, models);
+      for (int h = 0; h < count; ++h) {
+        double cost = 0.0;
+        for (std::int64_t i = 0; i < n_ && cost < best; ++i) {
+          cost += std::fmin(estimator_.squared_error(models[h], i), t2_);
+        }
+        if (cost < best) {
+          best = cost;
+          chosen = models[h];
+          found = true;
+        }
+      }
+    }
+    if (!found) return false;
+    *model = chosen;
+    *score = errors_of(chosen, errors);
+    mask->assign(n_, false);
+    for (std::int64_t i = 0; i < n_; ++i) (*mask)[i] = (*errors)[i] < t2_;
+    ++report_.num_lo;
+    return true;
+  }
+
+  // The squared errors of `model` at every point, and its MSAC score.
+  double errors_of(const Model& model, std::vector<double>* errors) {
+    errors->resize(n_);
+    double cost = 0.0;
+    for (std::int64_t i = 0; i < n_; ++i) {
+      const double e = estimator_.squared_error(model, i);
+      (*errors)[i] = e;
+      cost += std::fmin(e, t2_);
+    }
+    return cost;
   }
 
   const Estimator& estimator_;

@@ -203,12 +203,6 @@ def test_random_problems_no_gross_error_marked_success(suite_failures):
     assert not gross
 
 
-@pytest.mark.xfail(
-    reason="open: 1 of 200 (F, 35 inliers of 50 at 1.4 px noise) lands 2.35 degrees off where "
-    "the same estimator on the true inliers lands 0.43 (the 5x rule; the 8-point fit of 32 of "
-    "those inliers lands 3.4 off: the problem, not the search, is unstable)",
-    strict=True,
-)
 def test_random_problems_within_five_times_the_noise_level_error(suite_failures):
     """Issue 14 suite: no success over 5x the noise-level error and over 1 degree."""
     assert not suite_failures

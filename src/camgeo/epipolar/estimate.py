@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from camgeo import _backend
+from camgeo import _backend, _compiled
 from camgeo._results import InlierCount, Result
 from camgeo._validation import (
     as_float_arrays,
@@ -38,11 +38,19 @@ from camgeo.epipolar.estimators import (
     EssentialEstimator,
     FundamentalEstimator,
     HomographyEstimator,
+    fundamental_chance_probability,
     fundamental_refit,
     refine_essential,
 )
 from camgeo.lie.se3 import Pose
-from camgeo.robust._ransac import ESTIMATOR_MAX_LOG10_NFA, RansacResult, _log10_nfa, ransac
+from camgeo.robust._ransac import (
+    _FIRST_BATCH,
+    ESTIMATOR_MAX_LOG10_NFA,
+    RansacResult,
+    SearchOutcome,
+    _log10_nfa,
+    ransac,
+)
 from camgeo.triangulation.two_view import triangulate_rays
 
 __all__ = [
@@ -319,25 +327,20 @@ def find_fundamental_matrix(
     fail_mask = np.zeros(n, dtype=bool)
     if _identical(p1, p2):
         return FundamentalResult(None, fail_mask, False, "identical points in both views")
-    estimator = FundamentalEstimator(p1, p2)
-    result = ransac(estimator, threshold_px, rng=rng, **options, **_FUNDAMENTAL_LO)
+    found = _compiled_fundamental(p1, p2, threshold_px, options, rng)
+    if found is None:
+        found = _fundamental_search(p1, p2, threshold_px, options, rng)
+    result, p0, fit = found
     honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
         return FundamentalResult(None, fail_mask, False, result.reason, **honesty)
-    fundamental, mask = _best_start(
-        estimator, result.model, result.inlier_mask, threshold_px, rng, estimator.refine
-    )
-    refit, valid = _fundamental_final(estimator, fundamental, mask, threshold_px)
-    if refit is not None:
-        fundamental = refit
-        mask = estimator.squared_errors(fundamental[None])[0] < threshold_px**2
-    few = _few_distinct(estimator, result, p1, p2, mask, threshold_px)
+    fundamental, mask, valid, errors = fit
+    sample_size = FundamentalEstimator.sample_size
+    few = _few_distinct_pairs(p1, p2, mask, threshold_px, sample_size, p0, result.num_models)
     if few:
         return FundamentalResult(None, fail_mask, False, few, **honesty)
-    errors = estimator.squared_errors(fundamental[None])[0]
     planar = None
     if valid:
-        p0 = estimator.chance_inlier_probability(threshold_px)
         planar = _fundamental_is_planar(p1, p2, errors, threshold_px, rng, p0, result.num_models)
     if planar is not None or not valid:
         detail = "the inliers are degenerate for the 8-point fit" if planar is None else planar
@@ -351,6 +354,82 @@ def find_fundamental_matrix(
             **honesty,
         )
     return FundamentalResult(fundamental, mask, True, **honesty)
+
+
+def _fundamental_search(p1, p2, threshold_px, options, rng):
+    """``(ransac result, p0, (F, mask, valid, errors) or None)``: the generic search and fit.
+
+    The 7-point LO-RANSAC, then the best start and the final 8-point fit of a success;
+    ``errors`` (N,) are the squared Sampson distances under the final F, ``valid`` False
+    where the 8-point fit of its inliers is degenerate.
+    """
+    estimator = FundamentalEstimator(p1, p2)
+    p0 = estimator.chance_inlier_probability(threshold_px)
+    result = ransac(estimator, threshold_px, rng=rng, **options, **_FUNDAMENTAL_LO)
+    if not result.success:
+        return result, p0, None
+    fundamental, mask = _best_start(
+        estimator, result.model, result.inlier_mask, threshold_px, rng, estimator.refine
+    )
+    refit, valid = _fundamental_final(estimator, fundamental, mask, threshold_px)
+    if refit is not None:
+        fundamental = refit
+    errors = estimator.squared_errors(fundamental[None])[0]
+    if refit is not None:
+        mask = errors < threshold_px**2
+    return result, p0, (fundamental, mask, valid, errors)
+
+
+def _compiled_fundamental(p1, p2, threshold_px, options, rng):
+    """:func:`_fundamental_search` in one compiled call (cpp/epipolar/find_fundamental.h),
+    or None for the generic path (inside ``_compiled.references()``, non-finite pixels,
+    an iteration count the generic path refuses).
+
+    The same steps on the same kernels; its search draws from a seed taken from ``rng``.
+    tests/epipolar/test_compiled_fundamental.py holds the two paths to the same results.
+    """
+    kernels = _compiled.fast_path("epipolar")
+    max_iterations = options["max_iterations"]
+    if kernels is None or isinstance(max_iterations, bool):
+        return None
+    if not isinstance(max_iterations, int | np.integer) or max_iterations < 1:
+        return None
+    if not (np.isfinite(p1).all() and np.isfinite(p2).all()):
+        return None
+    n = len(p1)
+    p0 = fundamental_chance_probability(p1, p2, threshold_px)
+    seed = int(rng.integers(0, 2**63))
+    ransac_model, fundamental = np.empty((3, 3)), np.empty((3, 3))
+    ransac_mask, mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    errors = np.empty(n)
+    found, *counts, valid = kernels.find_fundamental_matrix(
+        np.ascontiguousarray(p1),
+        np.ascontiguousarray(p2),
+        threshold_px,
+        options["confidence"],
+        int(max_iterations),
+        float(_FUNDAMENTAL_LO["lo_threshold_factor"]),
+        int(_FUNDAMENTAL_LO["lo_inner_samples"]),
+        p0,
+        _FIRST_BATCH,
+        seed,
+        ransac_model,
+        ransac_mask,
+        fundamental,
+        mask,
+        errors,
+    )
+    m = FundamentalEstimator.sample_size
+    outcome = SearchOutcome(ransac_model if found else None, ransac_mask, *counts, p0, m)
+    result = outcome.result(
+        options["confidence"],
+        int(max_iterations),
+        0,
+        min_inliers=m + 1,
+        max_log10_nfa=options["max_log10_nfa"],
+        require_confidence=True,
+    )
+    return result, p0, (fundamental, mask, bool(valid), errors)
 
 
 def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng, p0, num_tests):
@@ -422,15 +501,24 @@ def _distinct_count(p1, p2, radius) -> int:
 
 
 def _few_distinct(estimator, result, p1, p2, mask, threshold_px) -> str:
+    """:func:`_few_distinct_pairs` with the estimator's sample size and chance probability."""
+    p0 = estimator.chance_inlier_probability(threshold_px)
+    sample_size = estimator.sample_size
+    return _few_distinct_pairs(p1, p2, mask, threshold_px, sample_size, p0, result.num_models)
+
+
+def _few_distinct_pairs(p1, p2, mask, threshold_px, sample_size, p0, num_models) -> str:
     """The reason when the inliers ``mask`` are too few distinct pairs, else "".
 
-    Too few: fewer than a minimal sample and one more, or so few that chance explains them
-    once repeats are counted once (the NFA of :func:`camgeo.robust.ransac` on the distinct
-    counts: copies of one point inflate the inlier count without adding evidence).
+    Too few: fewer than a minimal sample (``sample_size``) and one more, or so few that
+    chance explains them once repeats are counted once (the NFA of
+    :func:`camgeo.robust.ransac` on the distinct counts, chance inlier probability ``p0``,
+    ``num_models`` tested: copies of one point inflate the inlier count without adding
+    evidence).
     """
     radius = _DISTINCT_RADIUS * threshold_px
     count = _distinct_count(p1[mask], p2[mask], radius)
-    needed = estimator.sample_size + 1
+    needed = sample_size + 1
     if count < needed:
         return (
             f"the {int(np.count_nonzero(mask))} inliers are {count} distinct pairs (the others "
@@ -439,8 +527,8 @@ def _few_distinct(estimator, result, p1, p2, mask, threshold_px) -> str:
     if count == int(np.count_nonzero(mask)):
         return ""
     total = _distinct_count(p1, p2, radius)
-    p0 = min(max(float(estimator.chance_inlier_probability(threshold_px)), 0.0), 1.0)
-    log10_nfa = _log10_nfa(count, total, estimator.sample_size, p0, result.num_models)
+    p0 = min(max(float(p0), 0.0), 1.0)
+    log10_nfa = _log10_nfa(count, total, sample_size, p0, num_models)
     if log10_nfa > ESTIMATOR_MAX_LOG10_NFA:
         return (
             f"the {int(np.count_nonzero(mask))} inliers are {count} distinct pairs of {total}, "

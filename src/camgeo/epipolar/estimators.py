@@ -125,6 +125,19 @@ def _band_probability(threshold, area, diagonal):
     return min(1.0, 2.0 * np.sqrt(2.0) * threshold * diagonal / area)
 
 
+def _pixel_extent(pixels1, pixels2):
+    """``(area, diagonal)`` of the box around the pixels (N, 2) of both images (sides >= 1)."""
+    lo = np.minimum(pixels1.min(0), pixels2.min(0))
+    hi = np.maximum(pixels1.max(0), pixels2.max(0))
+    extent = np.maximum(hi - lo, 1.0)
+    return float(extent[0] * extent[1]), float(np.hypot(*extent))
+
+
+def fundamental_chance_probability(pixels1, pixels2, threshold):
+    """The chance inlier probability of :class:`FundamentalEstimator` on pixels (N, 2)."""
+    return _band_probability(threshold, *_pixel_extent(pixels1, pixels2))
+
+
 def fundamental_refit(pixels1, pixels2, indices):
     """The normalized 8-point fit ``(F, valid)`` of the pairs ``indices`` of pixels (N, 2).
 
@@ -166,10 +179,7 @@ class FundamentalEstimator(_CompiledScoring):
         ones = np.ones((self.num_data, 1))
         self._h1 = np.concatenate([pixels1, ones], 1)
         self._h2 = np.concatenate([pixels2, ones], 1)
-        lo = np.minimum(pixels1.min(0), pixels2.min(0))
-        hi = np.maximum(pixels1.max(0), pixels2.max(0))
-        extent = np.maximum(hi - lo, 1.0)
-        self._area, self._diagonal = float(extent[0] * extent[1]), float(np.hypot(*extent))
+        self._area, self._diagonal = _pixel_extent(pixels1, pixels2)
 
     def solve(self, samples):
         kernels = _kernels()

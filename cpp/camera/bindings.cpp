@@ -12,6 +12,7 @@
 // Pinhole lens inversion and projection (camgeo.camera.models.pinhole).
 #include "camera/pinhole_inverse.h"
 #include "camera/pinhole_project.h"
+#include "camera/pinhole_rays.h"
 
 namespace camgeo {
 
@@ -315,17 +316,8 @@ class PinholeInverseFew {
       pinhole_unproject(lens_, intrinsics_.data(), uv, static_cast<std::int64_t>(n), rays, valid);
       return;
     }
-    const double fx = intrinsics_[0], fy = intrinsics_[1], cx = intrinsics_[2],
-                 cy = intrinsics_[3], skew = intrinsics_[4];
-    for (Py_ssize_t m = 0; m < n; ++m) {  // pinhole.py's _unproject block, lens-free
-      const double y = (uv[2 * m + 1] - cy) / fy;
-      const double x = has_skew_ ? (uv[2 * m] - cx - skew * y) / fx : (uv[2 * m] - cx) / fx;
-      const double inv_norm = 1 / std::sqrt(x * x + y * y + 1);
-      rays[3 * m] = x * inv_norm;
-      rays[3 * m + 1] = y * inv_norm;
-      rays[3 * m + 2] = inv_norm;
-      valid[m] = true;
-    }
+    lens_free_rays(intrinsics_.data(), has_skew_, uv, static_cast<std::int64_t>(n), rays);
+    for (Py_ssize_t m = 0; m < n; ++m) valid[m] = true;
   }
 
   std::vector<double> intrinsics_, k_, tilt_, table_, slope_;

@@ -16,7 +16,7 @@
 #include "epipolar/refit.h"
 #include "epipolar/relpose_5pt.h"
 #include "epipolar/scoring.h"
-#include "triangulation/pinhole_rays.h"
+#include "camera/pinhole_rays.h"
 
 namespace camgeo {
 

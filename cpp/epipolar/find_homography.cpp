@@ -12,36 +12,10 @@ namespace camgeo::epipolar {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// estimate.py's ESTIMATOR_MAX_LOG10_NFA and _DISTINCT_RADIUS (in thresholds); the fewest
+// estimate.py's _DISTINCT_RADIUS (in thresholds); the fewest
 // inliers of a success, ransac's default min_inliers (a sample and one more).
-constexpr double kMaxLog10Nfa = -2.0;
 constexpr double kDistinctRadius = 2.0;
 constexpr std::int64_t kMinInliers = HomographyProblem::kSampleSize + 1;
-
-// pi t^2 over the bounding box of pixels (n, 2), each side at least 1 px, at most 1.
-double chance_probability(const double* pixels, std::int64_t n, double threshold) {
-  double lo[2] = {kInf, kInf}, hi[2] = {-kInf, -kInf};
-  for (std::int64_t i = 0; i < n; ++i) {
-    for (int c = 0; c < 2; ++c) {
-      lo[c] = std::min(lo[c], pixels[2 * i + c]);
-      hi[c] = std::max(hi[c], pixels[2 * i + c]);
-    }
-  }
-  const double area = std::max(hi[0] - lo[0], 1.0) * std::max(hi[1] - lo[1], 1.0);
-  return std::min(std::max(M_PI * threshold * threshold / area, 0.0), 1.0);
-}
-
-// Whether the search is a success by robust/_ransac.py's rules (min_inliers, the test
-// against chance at ESTIMATOR_MAX_LOG10_NFA, the confidence reached).
-bool ransac_success(const RansacReport<HomographyModel>& report, std::int64_t n, double p0,
-                    double confidence) {
-  constexpr int m = HomographyProblem::kSampleSize;
-  if (!report.found || report.num_inliers < kMinInliers) return false;
-  if (log10_nfa(report.raw_inliers, n, m, p0, report.num_models) > kMaxLog10Nfa) return false;
-  const double reached =
-      report.exhaustive ? 1.0 : achieved_confidence(report.num_inliers, n, m, report.drawn);
-  return reached >= confidence;
-}
 
 // The MSAC cost of `model` over all pairs, and its inliers into mask.
 double msac_cost(const HomographyProblem& problem, const HomographyModel& model, double t2,
@@ -143,7 +117,7 @@ FindHomographyReport find_homography(const double* pixels1, const double* pixels
                                      std::int64_t n, const FindHomographyOptions& options) {
   FindHomographyReport report;
   report.inlier_mask.assign(n, false);
-  report.p0 = chance_probability(pixels2, n, options.threshold);
+  report.p0 = pixel_chance_probability(pixels2, n, options.threshold);
   const HomographyProblem problem(pixels1, pixels2, n);
   RansacOptions ransac_options;
   ransac_options.threshold = options.threshold;
@@ -152,7 +126,8 @@ FindHomographyReport find_homography(const double* pixels1, const double* pixels
   ransac_options.seed = options.seed;
   report.ransac = LoMsac<HomographyProblem>(problem, ransac_options).run();
   const RansacReport<HomographyModel>& search = report.ransac;
-  if (!ransac_success(search, n, report.p0, options.confidence)) {
+  if (!search_success(search, n, HomographyProblem::kSampleSize, report.p0, options.confidence,
+                      kMinInliers)) {
     report.failure = HomographyFailure::kRansac;
     return report;
   }
@@ -178,7 +153,7 @@ FindHomographyReport find_homography(const double* pixels1, const double* pixels
     report.distinct_log10_nfa =
         log10_nfa(report.distinct, report.total_distinct, HomographyProblem::kSampleSize,
                   report.p0, search.num_models);
-    if (report.distinct_log10_nfa > kMaxLog10Nfa) {
+    if (report.distinct_log10_nfa > kEstimatorMaxLog10Nfa) {
       report.failure = HomographyFailure::kChanceDistinct;
       return report;
     }

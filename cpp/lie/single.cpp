@@ -13,6 +13,16 @@ constexpr double kLogSmallU = 1e-4;
 // so3.py's _JAC_U: below it (t - sin t) / t^3 is its series of 8 terms (_SINC3).
 constexpr double kJacobianU = 0.25;
 
+// sin(t) / t and (1 - cos t) / t^2 of t = sqrt(u), with the series below kSmallU (so3.py's
+// _sinc_cosc).
+void sinc_cosc(double u, double* sinc, double* cosc) {
+  const bool small = u < kSmallU;
+  const double t = std::sqrt(small ? 1.0 : u);
+  const double half_sinc = std::sin(0.5 * t) / t;
+  *sinc = small ? (-1.0 / 6) * u + 1.0 : std::sin(t) / t;
+  *cosc = small ? (-1.0 / 24) * u + 1.0 / 2 : 2.0 * half_sinc * half_sinc;
+}
+
 // (t - sin t) / t^3 of t = sqrt(u).
 double sinc3(double u) {
   if (u >= kJacobianU) {
@@ -34,11 +44,8 @@ double sinc3(double u) {
 void so3_exp(const double w[3], double R[9]) {
   const double x = w[0], y = w[1], z = w[2];
   const double u = x * x + y * y + z * z;
-  const bool small = u < kSmallU;
-  const double t = std::sqrt(small ? 1.0 : u);
-  const double half_sinc = std::sin(0.5 * t) / t;
-  const double sinc = small ? (-1.0 / 6) * u + 1.0 : std::sin(t) / t;
-  const double cosc = small ? (-1.0 / 24) * u + 1.0 / 2 : 2.0 * half_sinc * half_sinc;
+  double sinc, cosc;
+  sinc_cosc(u, &sinc, &cosc);
   const double diag = 1.0 - cosc * u;
   const double ox = cosc * x, oy = cosc * y;
   const double oxy = ox * y, oxz = ox * z, oyz = oy * z;
@@ -59,11 +66,8 @@ void se3_exp(const double twist[6], double R[9], double t[3]) {
   so3_exp(w, R);
   const double x = w[0], y = w[1], z = w[2];
   const double u = x * x + y * y + z * z;
-  const bool small = u < kSmallU;
-  const double s = std::sqrt(small ? 1.0 : u);
-  const double half_sinc = std::sin(0.5 * s) / s;
-  const double sinc = small ? (-1.0 / 6) * u + 1.0 : std::sin(s) / s;
-  const double cosc = small ? (-1.0 / 24) * u + 1.0 / 2 : 2.0 * half_sinc * half_sinc;
+  double sinc, cosc;
+  sinc_cosc(u, &sinc, &cosc);
   const double outer = sinc3(u);
   // J_l = sinc I + cosc hat(w) + outer w w^T, applied to v.
   const double v0 = twist[0], v1 = twist[1], v2 = twist[2];

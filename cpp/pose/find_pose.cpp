@@ -14,10 +14,9 @@ namespace camgeo {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// estimate.py's _MIN_DISTINCT, _DISTINCT_RTOL and ESTIMATOR_MAX_LOG10_NFA.
+// estimate.py's _MIN_DISTINCT and _DISTINCT_RTOL.
 constexpr std::int64_t kMinDistinct = 4;
 constexpr double kDistinctRtol = 1e-7;
-constexpr double kMaxLog10Nfa = -2.0;
 
 PoseModel model_of(const PnPCandidate& candidate) {
   PoseModel model;
@@ -129,30 +128,6 @@ PnPSolution solve_direct(PoseMethod method, const double* rays, const double* po
   return solution;
 }
 
-// The chance inlier probability of a pixel: pi t^2 over the pixels' bounding box.
-double chance_probability(const double* pixels, std::int64_t n, double threshold) {
-  double lo[2] = {kInf, kInf}, hi[2] = {-kInf, -kInf};
-  for (std::int64_t i = 0; i < n; ++i) {
-    for (int c = 0; c < 2; ++c) {
-      lo[c] = std::min(lo[c], pixels[2 * i + c]);
-      hi[c] = std::max(hi[c], pixels[2 * i + c]);
-    }
-  }
-  const double area = std::max(hi[0] - lo[0], 1.0) * std::max(hi[1] - lo[1], 1.0);
-  return std::min(1.0, M_PI * threshold * threshold / area);
-}
-
-// Whether the RANSAC report is a success by robust/_ransac.py's rules (min_inliers 4, the
-// test against chance at ESTIMATOR_MAX_LOG10_NFA, the confidence reached).
-bool ransac_success(const RansacReport<PoseModel>& report, std::int64_t n, double p0,
-                    double confidence) {
-  if (!report.found || report.num_inliers < 4) return false;
-  if (log10_nfa(report.raw_inliers, n, 3, p0, report.num_models) > kMaxLog10Nfa) return false;
-  const double reached =
-      report.exhaustive ? 1.0 : achieved_confidence(report.num_inliers, n, 3, report.drawn);
-  return reached >= confidence;
-}
-
 }  // namespace
 
 double rotation_angle_between(const double* R1, const double* R2) {
@@ -236,8 +211,8 @@ FindPoseReport find_pose(const Lens& lens, const double* points, const double* p
     ransac_options.max_iterations = options.max_iterations;
     ransac_options.seed = options.seed;
     report.ransac = LoMsac<AbsolutePoseProblem>(problem, ransac_options).run();
-    const double p0 = chance_probability(pixels, n, options.threshold);
-    if (!ransac_success(report.ransac, n, p0, options.confidence)) {
+    const double p0 = pixel_chance_probability(pixels, n, options.threshold);
+    if (!search_success(report.ransac, n, 3, p0, options.confidence, 4)) {
       report.failure = PoseFailure::kRansac;
       return report;
     }
@@ -331,7 +306,7 @@ FindPoseReport find_pose(const Lens& lens, const double* points, const double* p
   if (!report.ran_ransac) {  // a direct fit is one test, the pose fixed by 3 points
     report.log10_nfa = report.num_inliers >= 3
                            ? log10_nfa(report.num_inliers, n, 3,
-                                       chance_probability(pixels, n, options.threshold), 1)
+                                       pixel_chance_probability(pixels, n, options.threshold), 1)
                            : kInf;
   }
   const std::int64_t distinct = distinct_among(ids, report.inlier_mask, num_distinct);

@@ -74,4 +74,17 @@ double log10_nfa(std::int64_t count, std::int64_t n, int m, double p0, std::int6
   return std::log10(tests) + tail / std::log(10.0);
 }
 
+double pixel_chance_probability(const double* pixels, std::int64_t n, double threshold) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  double lo[2] = {kInf, kInf}, hi[2] = {-kInf, -kInf};
+  for (std::int64_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 2; ++c) {
+      lo[c] = std::min(lo[c], pixels[2 * i + c]);
+      hi[c] = std::max(hi[c], pixels[2 * i + c]);
+    }
+  }
+  const double area = std::max(hi[0] - lo[0], 1.0) * std::max(hi[1] - lo[1], 1.0);
+  return std::min(std::max(M_PI * threshold * threshold / area, 0.0), 1.0);
+}
+
 }  // namespace camgeo

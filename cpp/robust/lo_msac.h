@@ -77,6 +77,27 @@ double achieved_confidence(std::int64_t k, std::int64_t n, int m, std::int64_t s
 // chance probability p0, `num_models` tested (robust/_ransac.py's _log10_nfa).
 double log10_nfa(std::int64_t count, std::int64_t n, int m, double p0, std::int64_t num_models);
 
+// robust/_ransac.py's ESTIMATOR_MAX_LOG10_NFA: the test against chance of the find_* estimators.
+constexpr double kEstimatorMaxLog10Nfa = -2.0;
+
+// pi t^2 over the bounding box of pixels (n, 2), each side at least 1 px, at most 1: how often
+// an unrelated pixel falls within t (the estimators' chance_inlier_probability).
+double pixel_chance_probability(const double* pixels, std::int64_t n, double threshold);
+
+// Whether a search is a success by robust/_ransac.py's rules (SearchOutcome.result): a model
+// with at least min_inliers inliers, its raw consensus beyond chance (log10 NFA at most
+// max_log10_nfa, with chance probability p0), and the confidence reached.
+template <typename Model>
+bool search_success(const RansacReport<Model>& report, std::int64_t n, int m, double p0,
+                    double confidence, std::int64_t min_inliers,
+                    double max_log10_nfa = kEstimatorMaxLog10Nfa) {
+  if (!report.found || report.num_inliers < min_inliers) return false;
+  if (log10_nfa(report.raw_inliers, n, m, p0, report.num_models) > max_log10_nfa) return false;
+  const double reached =
+      report.exhaustive ? 1.0 : achieved_confidence(report.num_inliers, n, m, report.drawn);
+  return reached >= confidence;
+}
+
 template <typename Estimator>
 class LoMsac {
  public:

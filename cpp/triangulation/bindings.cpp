@@ -18,7 +18,7 @@
 #include "triangulation/group_by_index.h"
 #include "triangulation/normal_equations.h"
 #include "triangulation/observation_checks.h"
-#include "triangulation/pinhole_rays.h"
+#include "camera/pinhole_rays.h"
 #include "triangulation/reduce_per_point.h"
 #include "triangulation/to_cameras.h"
 #include "triangulation/triangulate.h"

@@ -45,13 +45,13 @@ from camgeo.epipolar.estimators import (
     refine_essential,
 )
 from camgeo.lie.se3 import Pose
-from camgeo.pose.estimate import _seed
 from camgeo.robust._ransac import (
     _FIRST_BATCH,
     ESTIMATOR_MAX_LOG10_NFA,
     RansacResult,
     SearchOutcome,
     _log10_nfa,
+    compiled_seed,
     ransac,
 )
 from camgeo.triangulation.two_view import triangulate_rays
@@ -689,7 +689,7 @@ def _compiled_homography(p1, p2, threshold_px, confidence, max_iterations, rng):
     """find_homography in one compiled call (epipolar/find_homography.h): the same steps and
     rules as the generic path (tests/epipolar/test_compiled_homography.py holds the two to
     the same results); the reasons and the RansacResult are written here."""
-    seed = _seed(rng)
+    seed = compiled_seed(rng)
     n = len(p1)
     mask, inlier_mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
     model, homography = np.empty((3, 3)), np.empty((3, 3))

@@ -10,7 +10,6 @@ See docs/solvers.md, "find_camera_pose, the pipeline" (what ``method="auto"`` do
 
 from __future__ import annotations
 
-import random
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +20,6 @@ from camgeo._compiled import fast
 from camgeo._results import Result
 from camgeo._validation import (
     as_float_arrays,
-    as_rng,
     check_choice,
     check_finite_params,
     check_open_interval,
@@ -41,6 +39,7 @@ from camgeo.robust._ransac import (
     RansacResult,
     SearchOutcome,
     _log10_nfa,
+    compiled_seed,
     ransac,
 )
 
@@ -598,7 +597,7 @@ def _compiled_find(
         return None
     if not check_finite and not (np.isfinite(points).all() and np.isfinite(pixels).all()):
         return None  # the generic path reports it
-    seed = _seed(rng)
+    seed = compiled_seed(rng)
     rays, valid = model.unproject(pixels, check_finite=False)
     rays, valid = np.asarray(rays, dtype=np.float64), np.asarray(valid, dtype=bool)
     if not valid.all():
@@ -635,15 +634,6 @@ def _compiled_find(
         ransac_mask,
         inlier_mask,
     )
-
-
-def _seed(rng) -> int:
-    """A 64-bit seed for the compiled search from ``rng`` (None, an int, a Generator)."""
-    if rng is None:
-        return random.getrandbits(64)
-    if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
-        return int(rng) & (2**64 - 1)
-    return int(as_rng(rng).integers(0, 2**63))
 
 
 def _compiled_result(

@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import random
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -541,6 +542,19 @@ class SearchOutcome:
         return RansacResult(
             self.model, self.mask, best_count, self.score, success=True, reason="", **counts_kw
         )
+
+
+def compiled_seed(rng: Any) -> int:
+    """A 64-bit seed for a compiled search (cpp/robust/random.h) from ``rng``.
+
+    None draws one from Python's ``random`` (no Generator is built); a non-negative int is
+    the seed itself, so that it reproduces the run; a Generator gives one draw.
+    """
+    if rng is None:
+        return random.getrandbits(64)
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
+        return int(rng) & (2**64 - 1)
+    return int(as_rng(rng).integers(0, 2**63))
 
 
 def _valid_models(estimator, samples: np.ndarray) -> tuple[np.ndarray, int]:

@@ -1,5 +1,6 @@
-// The rays of pixels through a pinhole camera without distortion, for the whole-problem
-// calls (triangulate_points, recover_relative_pose) whose camera needs no lens inversion.
+// The rays of pixels through a pinhole camera without distortion: the lens-free case of
+// the single-item unprojection and of the whole-problem calls (triangulate_points,
+// recover_relative_pose) whose camera needs no lens inversion.
 //
 // y = (v - cy) / fy, x = (u - cx - skew y) / fx, ray = (x, y, 1) / |(x, y, 1)|: the
 // lens-free block of camgeo.camera.models.pinhole's _unproject, in its order of

@@ -510,10 +510,10 @@ class SearchOutcome:
             self.drawn >= self.needed and self.drawn >= min_iterations
         )
         stop_reason = "confidence" if drawn_enough else "max_iterations"
-        reason = _failure(self, min_inliers, n, max_log10_nfa)
         log10_nfa = math.inf if not found else math.nan
         if found and self.p0 is not None:
             log10_nfa = _log10_nfa(self.raw_count, n, m, self.p0, self.num_models)
+        reason = _failure(self, min_inliers, n, max_log10_nfa, log10_nfa)
         reached = 0.0
         if found:
             reached = 1.0 if self.exhaustive else achieved_confidence(best_count, n, m, self.drawn)
@@ -711,8 +711,11 @@ def _local_optimization(estimator, refine, model, score, mask, t2, options, rng,
     return model, score, mask, improved
 
 
-def _failure(outcome: SearchOutcome, min_inliers: int, n: int, max_log10_nfa: float) -> str:
-    """Why the best model is not a success ("" when it is one).
+def _failure(
+    outcome: SearchOutcome, min_inliers: int, n: int, max_log10_nfa: float, log10_nfa: float
+) -> str:
+    """Why the best model is not a success ("" when it is one); ``log10_nfa`` is that of
+    its ``raw_count`` (:func:`_log10_nfa`).
 
     The test against chance counts ``raw_count``, the most inliers of a hypothesis as the
     solver returned it: the ``num_models`` tests are of those; a refit to the inliers of
@@ -727,7 +730,6 @@ def _failure(outcome: SearchOutcome, min_inliers: int, n: int, max_log10_nfa: fl
         return f"the best model has {count} inliers; at least {min_inliers} needed"
     if p0 is not None:
         num_models = outcome.num_models
-        log10_nfa = _log10_nfa(raw_count, n, outcome.m, p0, num_models)
         if log10_nfa > max_log10_nfa:
             return (
                 f"the best hypothesis' {raw_count} inliers of {n} are what chance gives: "
@@ -756,12 +758,21 @@ def _log10_nfa(count: int, n: int, m: int, p0: float, num_models: int) -> float:
     return math.log10(tests) + log_tail / math.log(10.0)
 
 
+# The binomial tail past its mode: the most terms summed one by one, and the relative size of
+# the rest at which the sum stops (below the rounding of the total).
+_TAIL_TERMS, _TAIL_EPS = 64, 1e-17
+
+
 def _log_binomial_tail(k: int, n: int, p: float) -> float:
     """``log P(X >= k)`` for ``X ~ Binomial(n, p)``, exact in log space (no underflow).
 
     The terms ``C(n, j) p^j (1 - p)^(n - j)`` for ``j = k..n`` follow from the
     first by the ratio ``(n - j) / (j + 1) * p / (1 - p)``; a log-sum-exp adds
-    them. O(n - k), and no SciPy import (``scipy.stats`` takes half a second).
+    them. O(n - k), and no SciPy import (``scipy.stats`` takes half a second). At or past
+    the mode (``k >= (n + 1) p``, the usual case of a consensus tested against chance) the
+    ratios are below 1 and fall, so the terms after one of ratio ``r`` sum to less than
+    ``r / (1 - r)`` times it: the sum stops where that is below double precision, after a
+    few terms, without NumPy.
     """
     if k <= 0:
         return 0.0
@@ -774,6 +785,16 @@ def _log_binomial_tail(k: int, n: int, p: float) -> float:
         + k * math.log(p)
         + (n - k) * math.log1p(-p)
     )
+    if k >= (n + 1) * p:
+        odds, total, term = p / (1.0 - p), 1.0, 1.0
+        for j in range(k, min(n, k + _TAIL_TERMS)):
+            ratio = (n - j) / (j + 1) * odds
+            term *= ratio
+            total += term
+            if term * ratio < _TAIL_EPS * total * (1.0 - ratio):
+                return first + math.log(total)
+        if k + _TAIL_TERMS >= n:
+            return first + math.log(total)
     j = np.arange(k, n)
     ratios = np.log(n - j) - np.log(j + 1) + (math.log(p) - math.log1p(-p))
     logs = first + np.concatenate([[0.0], np.cumsum(ratios)])

@@ -25,6 +25,8 @@ __all__ = ["Observations", "check_observation_counts"]
 
 
 def _to_numpy(name: str, value: Any, kind: str, spec: str) -> np.ndarray:
+    if type(value) is np.ndarray:
+        return value
     if isinstance(value, str | bytes) or value is None:
         raise TypeError(f"{name} must be {kind}; got {type(value).__name__}")
     try:
@@ -48,6 +50,8 @@ def _as_index_array(name: str, value: Any) -> np.ndarray:
     if array.dtype.kind == "u" and array.size and array.max() > np.iinfo(np.int64).max:
         raise ValueError(f"{name} must be < 2**63; got {array.max()}")
     result = array.astype(np.int64, copy=True)
+    if not result.size or result.min() >= 0:
+        return result
     negative = np.flatnonzero(result < 0)
     if negative.size:
         position = int(negative[0])
@@ -64,10 +68,11 @@ def _as_pixels(name: str, value: Any) -> np.ndarray:
         array = array.reshape(0, 2)
     if array.ndim != 2 or array.shape[1] != 2:
         raise shape_error(name, "(M, 2)", array)
-    bad = int(np.count_nonzero(~np.isfinite(array)))
-    if bad:
+    result = array.astype(np.float64, copy=True)
+    if not np.isfinite(result).all():
+        bad = int(np.count_nonzero(~np.isfinite(result)))
         raise ValueError(f"{name} must be finite; got {bad} NaN or infinite values")
-    return array.astype(np.float64, copy=True)
+    return result
 
 
 def _as_count(name: str, value: Any) -> int:
@@ -79,6 +84,8 @@ def _as_count(name: str, value: Any) -> int:
 
 
 def _check_below(name: str, indices: np.ndarray, limit: int, limit_name: str) -> None:
+    if not indices.size or indices.max() < limit:
+        return
     above = np.flatnonzero(indices >= limit)
     if above.size:
         position = int(above[0])
@@ -159,18 +166,22 @@ class Observations:
         point_idx = _as_index_array("point_idx", self.point_idx)
         image_idx = _as_index_array("image_idx", self.image_idx)
         pixels = _as_pixels("pixels", self.pixels)
-        check_same_size(
-            {
-                "point_idx": {"M": point_idx.shape[0]},
-                "image_idx": {"M": image_idx.shape[0]},
-                "pixels": {"M": pixels.shape[0]},
-            }
-        )
+        if not point_idx.shape[0] == image_idx.shape[0] == pixels.shape[0]:
+            check_same_size(
+                {
+                    "point_idx": {"M": point_idx.shape[0]},
+                    "image_idx": {"M": image_idx.shape[0]},
+                    "pixels": {"M": pixels.shape[0]},
+                }
+            )
         num_points = self._count("num_points", self.num_points, point_idx)
         num_images = self._count("num_images", self.num_images, image_idx)
-        _check_below("point_idx", point_idx, num_points, "num_points")
-        _check_below("image_idx", image_idx, num_images, "num_images")
-        self._check_unique(point_idx, image_idx)
+        # An inferred count is above every index.
+        if self.num_points is not None:
+            _check_below("point_idx", point_idx, num_points, "num_points")
+        if self.num_images is not None:
+            _check_below("image_idx", image_idx, num_images, "num_images")
+        self._check_unique(point_idx, image_idx, num_images)
         object.__setattr__(self, "point_idx", _readonly(point_idx))
         object.__setattr__(self, "image_idx", _readonly(image_idx))
         object.__setattr__(self, "pixels", _readonly(pixels))
@@ -184,9 +195,16 @@ class Observations:
         return _as_count(name, value)
 
     @staticmethod
-    def _check_unique(point_idx: np.ndarray, image_idx: np.ndarray) -> None:
+    def _check_unique(point_idx: np.ndarray, image_idx: np.ndarray, num_images: int) -> None:
         if point_idx.size < 2:
             return
+        if point_idx.max() < 2**62 // max(num_images, 1):
+            # The pairs as one key each (no overflow below that bound): sorted, a repeat is
+            # a key equal to its neighbour.
+            keys = point_idx * num_images + image_idx
+            keys.sort()
+            if not (keys[1:] == keys[:-1]).any():
+                return
         # lexsort is stable: within one (point, image) pair the positions increase.
         order = np.lexsort((image_idx, point_idx))
         p, i = point_idx[order], image_idx[order]

@@ -324,9 +324,10 @@ def _compiled_triangulate(
     lens_free = True
     for i, camera in enumerate(cameras):
         spec = lens_spec(camera.model) if type(camera) is Camera else None
-        if spec is None or not np.isfinite(spec[1]).all():
+        if spec is None:
             return None
-        rotation, translation = camera.cam_from_world.rotation, camera.cam_from_world.translation
+        pose = camera.cam_from_world
+        rotation, translation = pose.rotation, pose.translation
         if type(rotation) is not np.ndarray or type(translation) is not np.ndarray:
             return None
         if rotation.shape != (3, 3) or translation.shape != (3,):
@@ -334,7 +335,10 @@ def _compiled_triangulate(
         rotations[i], translations[i], focal[i] = rotation, translation, spec[1][:2]
         specs.append(spec)
         lens_free = lens_free and spec[0] == PINHOLE and spec[2][0] == 0
-    if not (np.isfinite(rotations).all() and np.isfinite(translations).all()):
+    # One finiteness test of every parameter and pose (any failure takes the generic path).
+    if not np.isfinite(
+        np.concatenate([rotations.ravel(), translations.ravel(), *(spec[1] for spec in specs)])
+    ).all():
         return None
     point_idx, image_idx, pixels = (
         observations.point_idx,

@@ -71,6 +71,62 @@ std::pair<Hartley, Hartley> normal_matrix(const double* pixels1, const double* p
   return {h1, h2};
 }
 
+// The DLT's 9 x 9 normal matrix (symmetric) on Hartley-normalized coordinates, and the two
+// normalizations. Each pair adds the rows a = (-x, -y, -1, 0, 0, 0, u x, u y, u) and
+// b = (0, 0, 0, -x, -y, -1, v x, v y, v); of the 45 upper entries only 30 sums are
+// distinct: the x-y block of b repeats that of a, and the 15 entries where a or b is zero
+// get nothing. Each sum adds the same products in the same order as the full a a^T + b b^T
+// would (zero products leave a sum unchanged), so the matrix is the same to the bit.
+std::pair<Hartley, Hartley> homography_normal(const double* pixels1, const double* pixels2,
+                                              const std::int64_t* indices, std::int64_t n,
+                                              double* normal) {
+  const Hartley h1 = hartley_subset(pixels1, indices, n);
+  const Hartley h2 = hartley_subset(pixels2, indices, n);
+  // xy: a[i] a[j], i <= j < 3; ua: a[i] a[6 + j]; vb: b[3 + i] b[6 + j]; uv: the lower
+  // right block a[6 + i] a[6 + j] + b[6 + i] b[6 + j], i <= j (both row-major).
+  double xy[6] = {}, ua[9] = {}, vb[9] = {}, uv[6] = {};
+  for (std::int64_t k = 0; k < n; ++k) {
+    const std::int64_t idx = indices[k];
+    const double x = (pixels1[2 * idx] - h1.cx) * h1.scale;
+    const double y = (pixels1[2 * idx + 1] - h1.cy) * h1.scale;
+    const double u = (pixels2[2 * idx] - h2.cx) * h2.scale;
+    const double v = (pixels2[2 * idx + 1] - h2.cy) * h2.scale;
+    const double p[3] = {-x, -y, -1.0};
+    const double a[3] = {u * x, u * y, u};
+    const double b[3] = {v * x, v * y, v};
+    xy[0] += p[0] * p[0], xy[1] += p[0] * p[1], xy[2] += p[0] * p[2];
+    xy[3] += p[1] * p[1], xy[4] += p[1] * p[2], xy[5] += p[2] * p[2];
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        ua[3 * i + j] += p[i] * a[j];
+        vb[3 * i + j] += p[i] * b[j];
+      }
+    }
+    int e = 0;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = i; j < 3; ++j, ++e) {
+        uv[e] += a[i] * a[j];
+        uv[e] += b[i] * b[j];
+      }
+    }
+  }
+  std::fill(normal, normal + 81, 0.0);
+  int e = 0;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = i; j < 3; ++j, ++e) {
+      normal[9 * i + j] = xy[e];
+      normal[9 * (3 + i) + 3 + j] = xy[e];
+      normal[9 * (6 + i) + 6 + j] = uv[e];
+    }
+    for (int j = 0; j < 3; ++j) {
+      normal[9 * i + 6 + j] = ua[3 * i + j];
+      normal[9 * (3 + i) + 6 + j] = vb[3 * i + j];
+    }
+  }
+  symmetrize(normal);
+  return {h1, h2};
+}
+
 }  // namespace
 
 bool fundamental_refit(const double* pixels1, const double* pixels2,
@@ -126,18 +182,7 @@ bool fundamental_refit(const double* pixels1, const double* pixels2,
 bool homography_refit(const double* pixels1, const double* pixels2,
                       const std::int64_t* indices, std::int64_t num_indices, double* out) {
   double normal[81];
-  const auto [h1, h2] = normal_matrix(pixels1, pixels2, indices, num_indices, normal,
-                                      [](double x, double y, double u, double v, double* row,
-                                         double* normal_) {
-                                        row[0] = -x, row[1] = -y, row[2] = -1.0;
-                                        row[3] = 0.0, row[4] = 0.0, row[5] = 0.0;
-                                        row[6] = u * x, row[7] = u * y, row[8] = u;
-                                        accumulate_normal(row, normal_);
-                                        row[0] = 0.0, row[1] = 0.0, row[2] = 0.0;
-                                        row[3] = -x, row[4] = -y, row[5] = -1.0;
-                                        row[6] = v * x, row[7] = v * y, row[8] = v;
-                                        accumulate_normal(row, normal_);
-                                      });
+  const auto [h1, h2] = homography_normal(pixels1, pixels2, indices, num_indices, normal);
   const double s1 = h1.scale, s2 = h2.scale;
   double values[9], vectors[81];
   jacobi_eigh(normal, 9, values, vectors);

@@ -289,11 +289,14 @@ def _camera_model(camera) -> tuple[CameraModel, Any]:
 
 def _correspondences(points_world, pixels, model, method, check_finite):
     """Points (N, 3) and pixels (N, 2) as float64, N checked against what ``method`` needs."""
-    _, (points, pixels), sizes = as_float_arrays(
-        {"points_world": (points_world, "(N, 3)"), "pixels": (pixels, "(N, 2)")},
-        check_finite=check_finite,
-        xp=_backend.numpy_xp,
-    )
+    if _plain_pairs(points_world, pixels, check_finite):  # as_float_arrays would keep them
+        points, pixels, sizes = points_world, pixels, {"N": len(pixels)}
+    else:
+        _, (points, pixels), sizes = as_float_arrays(
+            {"points_world": (points_world, "(N, 3)"), "pixels": (pixels, "(N, 2)")},
+            check_finite=check_finite,
+            xp=_backend.numpy_xp,
+        )
     if check_finite:  # the intrinsics only: the camera's own pose is not used
         check_finite_params("camera", model.params, model.param_names)
     points, pixels = np.asarray(points, dtype=np.float64), np.asarray(pixels, dtype=np.float64)
@@ -302,6 +305,19 @@ def _correspondences(points_world, pixels, model, method, check_finite):
     if n < minimum:
         raise ValueError(f"{method} needs at least {minimum} correspondences; got {n}")
     return points, pixels
+
+
+def _plain_pairs(points, pixels, check_finite) -> bool:
+    """Whether points and pixels are float64 NumPy arrays (N, 3) and (N, 2), N >= 1, finite
+    where checked: the common case, which needs none of as_float_arrays' conversions."""
+    for array, width in ((points, 3), (pixels, 2)):
+        if type(array) is not np.ndarray or array.dtype != np.float64:
+            return False
+        if array.ndim != 2 or array.shape[1] != width:
+            return False
+    if not 0 < len(points) == len(pixels):
+        return False
+    return not check_finite or bool(np.isfinite(points).all() and np.isfinite(pixels).all())
 
 
 def _square_length(square_length, n) -> float:

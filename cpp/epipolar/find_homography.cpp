@@ -77,7 +77,15 @@ int HomographyProblem::solve(const std::int64_t* sample, HomographyModel* models
 
 bool HomographyProblem::refine(const HomographyModel& /*start*/, const std::int64_t* inliers,
                                std::int64_t count, HomographyModel* out) const {
-  return homography_refit(pixels1_, pixels2_, inliers, count, out->h);
+  if (static_cast<std::int64_t>(last_inliers_.size()) == count &&
+      std::equal(inliers, inliers + count, last_inliers_.begin())) {
+    *out = last_refit_;
+    return last_valid_;
+  }
+  last_valid_ = homography_refit(pixels1_, pixels2_, inliers, count, last_refit_.h);
+  last_inliers_.assign(inliers, inliers + count);
+  *out = last_refit_;
+  return last_valid_;
 }
 
 std::int64_t distinct_pairs(const double* pixels1, const double* pixels2,

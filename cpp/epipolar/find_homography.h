@@ -29,7 +29,9 @@ struct HomographyModel {
   double h[9];  // img2_from_img1, row-major
 };
 
-// Pixel pairs for LoMsac: 4-point samples, squared transfer errors, DLT refits.
+// Pixel pairs for LoMsac: 4-point samples, squared transfer errors, DLT refits. A refit is a
+// function of its inliers alone; the last one is kept, so that a refit to the same inliers
+// (where the local optimization or the final fit has converged) is not computed again.
 class HomographyProblem {
  public:
   static constexpr int kSampleSize = 4;
@@ -52,6 +54,9 @@ class HomographyProblem {
   const double* pixels1_;
   const double* pixels2_;
   std::int64_t n_;
+  mutable std::vector<std::int64_t> last_inliers_;  // of the last refit (empty: none yet)
+  mutable HomographyModel last_refit_{};
+  mutable bool last_valid_ = false;
 };
 
 // The most refits of the final fit (estimate.py's _FINAL_H_ROUNDS).

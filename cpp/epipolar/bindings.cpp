@@ -10,6 +10,7 @@
 #include "epipolar/find_homography.h"
 #include "epipolar/fundamental_7pt.h"
 #include "epipolar/homography_4pt.h"
+#include "epipolar/model_selection.h"
 #include "epipolar/real_roots.h"
 #include "epipolar/recover_pose.h"
 #include "epipolar/refine_essential.h"
@@ -287,8 +288,7 @@ void bind_epipolar(nb::module_& m) {
       [](CF64 pixels1, CF64 pixels2, double threshold, double confidence,
          std::int64_t max_iterations, double lo_threshold_factor, std::int64_t lo_inner_samples,
          double chance_probability, std::int64_t min_samples, std::uint64_t seed,
-         F64 ransac_model, Bool ransac_mask,
-         F64 fundamental, Bool mask, F64 errors) {
+         F64 ransac_model, Bool ransac_mask, F64 fundamental, Bool mask) {
         const auto n = static_cast<std::int64_t>(pixels1.shape(0));
         FindFundamentalOptions options;
         options.threshold = threshold;
@@ -305,28 +305,64 @@ void bind_epipolar(nb::module_& m) {
           r = find_fundamental(pixels1.data(), pixels2.data(), n, options);
           std::copy(r.ransac.model.f, r.ransac.model.f + 9, ransac_model.data());
           std::copy(r.fundamental.f, r.fundamental.f + 9, fundamental.data());
-          for (std::int64_t i = 0; i < n; ++i) {
-            ransac_mask.data()[i] = r.ransac.mask[i];
-            mask.data()[i] = r.mask[i];
-            errors.data()[i] = r.errors[i];
-          }
+          std::copy(r.ransac.mask.begin(), r.ransac.mask.end(), ransac_mask.data());
+          std::copy(r.mask.begin(), r.mask.end(), mask.data());
         }
         const auto& q = r.ransac;
-        return nb::make_tuple(q.found, q.num_inliers, q.score, q.raw_inliers, q.drawn,
+        const auto& h = r.planar;
+        return nb::make_tuple(static_cast<int>(r.failure), r.distinct, r.total_distinct,
+                              r.distinct_log10_nfa, h.close, h.gric_h, h.gric_f, h.sigma_sq,
+                              q.found, q.num_inliers, q.score, q.raw_inliers, q.drawn,
                               q.num_models, q.num_degenerate, q.num_rejected, q.num_lo,
-                              q.exhaustive, q.needed, r.valid);
+                              q.exhaustive, q.needed);
       },
       nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("threshold"), nb::arg("confidence"),
       nb::arg("max_iterations"), nb::arg("lo_threshold_factor"), nb::arg("lo_inner_samples"),
       nb::arg("chance_probability"), nb::arg("min_samples"), nb::arg("seed"),
       nb::arg("ransac_model"), nb::arg("ransac_mask"), nb::arg("fundamental"), nb::arg("mask"),
-      nb::arg("errors"),
-      "find_fundamental_matrix's search and final fit on pixels (N, 2), N >= 7\n"
-      "(epipolar/find_fundamental.h), drawing at least min_samples samples: fills the search's\n"
-      "model (3, 3) and inliers (N,), the final F (3, 3), its inliers (N,) and squared Sampson\n"
-      "distances (N,). Returns (found, num_inliers, score, raw_inliers, drawn, num_models,\n"
-      "num_degenerate, num_rejected, num_lo, exhaustive, needed, valid): the search's counts,\n"
-      "and whether the 8-point fit of the inliers is non-degenerate.");
+      "find_fundamental_matrix on pixels (N, 2), N >= 8, finite (epipolar/find_fundamental.h):\n"
+      "the search, final fit, distinct pairs and planar test, drawing at least min_samples\n"
+      "samples; fills the search's model (3, 3) and inliers (N,), the final F (3, 3) and its\n"
+      "inliers (N,). Returns (failure, distinct, total_distinct, distinct_log10_nfa, close,\n"
+      "gric_h, gric_f, sigma_sq, found, num_inliers, score, raw_inliers, drawn, num_models,\n"
+      "num_degenerate, num_rejected, num_lo, exhaustive, needed): the failure code, the\n"
+      "distinct counts, the planar vote (pairs voted on, GRICs, noise variance), the search's\n"
+      "counts.");
+  m.def(
+      "homography_sampson_errors",
+      [](CF64 h, CF64 pixels1, CF64 pixels2, F64 out) {
+        const auto n = static_cast<std::int64_t>(pixels1.shape(0));
+        nb::gil_scoped_release release;
+        for (std::int64_t i = 0; i < n; ++i) {
+          out.data()[i] =
+              homography_sampson_error(h.data(), pixels1.data() + 2 * i, pixels2.data() + 2 * i);
+        }
+      },
+      nb::arg("h"), nb::arg("pixels1"), nb::arg("pixels2"), nb::arg("out"),
+      "Squared Sampson distances in R^4 out (N,) of pixels (N, 2) to x2 ~ H x1, H (3, 3)\n"
+      "(epipolar/model_selection.h). For tests.");
+  m.def(
+      "noise_sigma_sq",
+      [](CF64 errors_sq, double bound_sq) {
+        const double* e = errors_sq.data();
+        return noise_sigma_sq(std::vector<double>(e, e + errors_sq.shape(0)), bound_sq);
+      },
+      nb::arg("errors_sq"), nb::arg("bound_sq"),
+      "The noise variance of squared Sampson distances errors_sq (n,) below bound_sq\n"
+      "(epipolar/model_selection.h). For tests.");
+  m.def(
+      "select_planar",
+      [](CF64 errors_f, CF64 errors_h, CBool close, double threshold, double sigma_sq, double p0,
+         std::int64_t num_tests) {
+        const std::vector<bool> use(close.data(), close.data() + close.shape(0));
+        const PlanarVote v =
+            select_planar(errors_f.data(), errors_h.data(), use, threshold, sigma_sq, p0, num_tests);
+        return nb::make_tuple(v.planar, v.gric_h, v.gric_f);
+      },
+      nb::arg("errors_f"), nb::arg("errors_h"), nb::arg("close"), nb::arg("threshold"),
+      nb::arg("sigma_sq"), nb::arg("p0"), nb::arg("num_tests"),
+      "The GRIC vote of F against a homography (epipolar/model_selection.h) on squared\n"
+      "distances (N,) and the pairs close (N,): (planar, gric_h, gric_f). For tests.");
 }
 
 }  // namespace camgeo

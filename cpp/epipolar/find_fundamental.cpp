@@ -5,6 +5,7 @@
 #include <numeric>
 #include <utility>
 
+#include "epipolar/find_homography.h"
 #include "epipolar/fundamental_7pt.h"
 #include "epipolar/refit.h"
 #include "robust/random.h"
@@ -21,8 +22,11 @@ constexpr int kDescentRounds = 2;
 constexpr double kFinalSupport = 3.0;
 constexpr double kDegenerateRtol = 1e-6;
 constexpr int kM = FundamentalProblem::kSampleSize;
-// The stream of the final fit's samples, apart from the search's.
+// The stream of the final fit's samples, apart from the search's, and of the planar test's.
 constexpr std::uint64_t kFinalStream = 0x6a09e667f3bcc909ULL;
+constexpr std::uint64_t kPlanarStream = 0xbb67ae8584caa73bULL;
+// The fewest inliers of a success (a sample and one more).
+constexpr std::int64_t kMinInliers = kM + 1;
 
 double cost_on(const FundamentalProblem& problem, const FundamentalModel& model,
                const std::vector<std::int64_t>& pairs, double t2) {
@@ -133,7 +137,11 @@ FindFundamentalReport find_fundamental(const double* pixels1, const double* pixe
   report.ransac = LoMsac<FundamentalProblem>(problem, search).run();
   report.mask.assign(n, false);
   report.errors.assign(n, std::numeric_limits<double>::infinity());
-  if (!report.ransac.found) return report;
+  const double p0 = std::min(std::max(options.chance_probability, 0.0), 1.0);
+  if (!search_success(report.ransac, n, kM, p0, options.confidence, kMinInliers)) {
+    report.failure = FundamentalFailure::kRansac;
+    return report;
+  }
   const double t2 = options.threshold * options.threshold;
   Random random(options.seed ^ kFinalStream);
   FundamentalModel fundamental = report.ransac.model;
@@ -159,10 +167,33 @@ FindFundamentalReport find_fundamental(const double* pixels1, const double* pixe
     }
   }
   report.fundamental = fundamental;
+  inliers.clear();
   for (std::int64_t i = 0; i < n; ++i) {
     report.errors[i] = problem.squared_error(fundamental, i);
     report.mask[i] = report.errors[i] < t2;
+    if (report.mask[i]) inliers.push_back(i);
   }
+  // Repeats of a pair add no evidence (estimate.py's _few_distinct_pairs).
+  const DistinctCount distinct = count_distinct(
+      pixels1, pixels2, n, inliers.data(), static_cast<std::int64_t>(inliers.size()),
+      kDistinctRadius * options.threshold, kM, p0, report.ransac.num_models);
+  report.distinct = distinct.distinct;
+  report.total_distinct = distinct.total_distinct;
+  report.distinct_log10_nfa = distinct.log10_nfa;
+  if (distinct.verdict != DistinctVerdict::kEnough) {
+    report.failure = distinct.verdict == DistinctVerdict::kFew
+                         ? FundamentalFailure::kFewDistinct
+                         : FundamentalFailure::kChanceDistinct;
+    return report;
+  }
+  if (!report.valid) {
+    report.failure = FundamentalFailure::kDegenerate;
+    return report;
+  }
+  report.planar = fundamental_planar_test(pixels1, pixels2, n, report.errors.data(),
+                                          options.threshold, options.chance_probability,
+                                          report.ransac.num_models, options.seed ^ kPlanarStream);
+  if (report.planar.planar) report.failure = FundamentalFailure::kPlanar;
   return report;
 }
 

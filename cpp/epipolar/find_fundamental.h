@@ -9,15 +9,19 @@
 // algorithm; then _best_start (10 minimal samples of the inliers and the model, the 3 of
 // least MSAC cost on the pairs within 3 thresholds refitted twice to their inliers there,
 // the least cost kept) and _fundamental_final (the 8-point fit of the inliers, kept where
-// its MSAC cost is lower; degenerate: the inliers do not determine F). What is policy
-// (the success rules, the distinct pairs, the planar test) stays in Python, which reads
-// this report.
+// its MSAC cost is lower; degenerate: the inliers do not determine F). Then, for a search
+// that is a success by robust/_ransac.py's rules, the rules of the success: the distinct
+// inlier pairs (find_homography.h's distinct_pairs at 2 thresholds: a sample and one more,
+// and more than chance gives once repeats count once) and the planar / pure-rotation test
+// (model_selection.h). What is policy text stays in Python: this returns codes and
+// counts, from which estimate.py writes the reasons and the RansacResult.
 #pragma once
 
 #include <cstdint>
 #include <limits>
 #include <vector>
 
+#include "epipolar/model_selection.h"
 #include "epipolar/scoring.h"
 #include "robust/lo_msac.h"
 
@@ -67,7 +71,18 @@ struct FindFundamentalOptions {
   std::uint64_t seed = 0;
 };
 
+// Why no fundamental matrix was reported.
+enum class FundamentalFailure : int {
+  kNone = 0,
+  kRansac,          // the search found no success (the Python side says why)
+  kFewDistinct,     // distinct: the distinct inlier pairs, fewer than a sample and one more
+  kChanceDistinct,  // distinct of total_distinct: what chance gives (distinct_log10_nfa)
+  kDegenerate,      // the 8-point fit of the inliers is degenerate
+  kPlanar,          // a homography explains the pairs near F as well as F does (GRIC)
+};
+
 struct FindFundamentalReport {
+  FundamentalFailure failure = FundamentalFailure::kNone;
   RansacReport<FundamentalModel> ransac;
   // Where the search found a model: the final F, its inliers and the squared Sampson
   // distances of every pair under it; valid false where the 8-point fit of the inliers is
@@ -76,9 +91,14 @@ struct FindFundamentalReport {
   std::vector<bool> mask;
   std::vector<double> errors;
   bool valid = true;
+  std::int64_t distinct = 0;        // distinct pairs among the final inliers
+  std::int64_t total_distinct = 0;  // ... among all pairs (0 where not needed)
+  double distinct_log10_nfa = std::numeric_limits<double>::quiet_NaN();
+  PlanarTest planar;                // where it ran: the homography and the GRIC vote
 };
 
-// pixels1, pixels2 (n, 2), n >= 7.
+// pixels1, pixels2 (n, 2), finite, n >= 8; options.chance_probability is the chance inlier
+// probability of a pair (fundamental_chance_probability).
 FindFundamentalReport find_fundamental(const double* pixels1, const double* pixels2,
                                        std::int64_t n, const FindFundamentalOptions& options);
 

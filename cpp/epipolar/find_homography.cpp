@@ -12,9 +12,7 @@ namespace camgeo::epipolar {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// estimate.py's _DISTINCT_RADIUS (in thresholds); the fewest
-// inliers of a success, ransac's default min_inliers (a sample and one more).
-constexpr double kDistinctRadius = 2.0;
+// The fewest inliers of a success, ransac's default min_inliers (a sample and one more).
 constexpr std::int64_t kMinInliers = HomographyProblem::kSampleSize + 1;
 
 // The MSAC cost of `model` over all pairs, and its inliers into mask.
@@ -113,6 +111,24 @@ std::int64_t distinct_pairs(const double* pixels1, const double* pixels2,
   return count;
 }
 
+DistinctCount count_distinct(const double* pixels1, const double* pixels2, std::int64_t n,
+                             const std::int64_t* inliers, std::int64_t count, double radius,
+                             int m, double p0, std::int64_t num_models) {
+  DistinctCount result;
+  result.distinct = distinct_pairs(pixels1, pixels2, inliers, count, radius);
+  if (result.distinct < m + 1) {
+    result.verdict = DistinctVerdict::kFew;
+    return result;
+  }
+  if (result.distinct == count) return result;
+  std::vector<std::int64_t> all(n);
+  std::iota(all.begin(), all.end(), std::int64_t{0});
+  result.total_distinct = distinct_pairs(pixels1, pixels2, all.data(), n, radius);
+  result.log10_nfa = log10_nfa(result.distinct, result.total_distinct, m, p0, num_models);
+  if (result.log10_nfa > kEstimatorMaxLog10Nfa) result.verdict = DistinctVerdict::kChance;
+  return result;
+}
+
 FindHomographyReport find_homography(const double* pixels1, const double* pixels2,
                                      std::int64_t n, const FindHomographyOptions& options) {
   FindHomographyReport report;
@@ -140,23 +156,20 @@ FindHomographyReport find_homography(const double* pixels1, const double* pixels
   // Repeats of a pair add no evidence: the inliers must be enough distinct pairs, and more
   // than chance gives once repeats count once.
   const auto count = static_cast<std::int64_t>(inliers.size());
-  const double radius = kDistinctRadius * options.threshold;
-  report.distinct = distinct_pairs(pixels1, pixels2, inliers.data(), count, radius);
-  if (report.distinct < kMinInliers) {
+  const DistinctCount distinct =
+      count_distinct(pixels1, pixels2, n, inliers.data(), count,
+                     kDistinctRadius * options.threshold, HomographyProblem::kSampleSize,
+                     report.p0, search.num_models);
+  report.distinct = distinct.distinct;
+  report.total_distinct = distinct.total_distinct;
+  report.distinct_log10_nfa = distinct.log10_nfa;
+  if (distinct.verdict == DistinctVerdict::kFew) {
     report.failure = HomographyFailure::kFewDistinct;
     return report;
   }
-  if (report.distinct != count) {
-    std::vector<std::int64_t> all(n);
-    std::iota(all.begin(), all.end(), 0);
-    report.total_distinct = distinct_pairs(pixels1, pixels2, all.data(), n, radius);
-    report.distinct_log10_nfa =
-        log10_nfa(report.distinct, report.total_distinct, HomographyProblem::kSampleSize,
-                  report.p0, search.num_models);
-    if (report.distinct_log10_nfa > kEstimatorMaxLog10Nfa) {
-      report.failure = HomographyFailure::kChanceDistinct;
-      return report;
-    }
+  if (distinct.verdict == DistinctVerdict::kChance) {
+    report.failure = HomographyFailure::kChanceDistinct;
+    return report;
   }
 
   double sum = 0.0;

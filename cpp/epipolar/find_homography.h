@@ -93,4 +93,26 @@ FindHomographyReport find_homography(const double* pixels1, const double* pixels
 std::int64_t distinct_pairs(const double* pixels1, const double* pixels2,
                             const std::int64_t* indices, std::int64_t m, double radius);
 
+// Pairs closer than this many thresholds to a pair kept before are repeats of it
+// (estimate.py's _DISTINCT_RADIUS).
+constexpr double kDistinctRadius = 2.0;
+
+// The distinct-pairs rule of a success (estimate.py's _few_distinct_pairs), shared by the
+// compiled estimators: the inliers must be at least a sample and one more distinct pairs at
+// `radius`, and where some repeat, more than chance gives once repeats count once.
+enum class DistinctVerdict : int { kEnough = 0, kFew, kChance };
+
+struct DistinctCount {
+  DistinctVerdict verdict = DistinctVerdict::kEnough;
+  std::int64_t distinct = 0;        // distinct pairs among the inliers
+  std::int64_t total_distinct = 0;  // ... among all n pairs (0 where not needed)
+  double log10_nfa = std::nan("");  // of distinct of total_distinct (where computed)
+};
+
+// inliers (count,) ascending indices into pixels1, pixels2 (n, 2); sample_size m, chance
+// inlier probability p0 in [0, 1], num_models tested.
+DistinctCount count_distinct(const double* pixels1, const double* pixels2, std::int64_t n,
+                             const std::int64_t* inliers, std::int64_t count, double radius,
+                             int m, double p0, std::int64_t num_models);
+
 }  // namespace camgeo::epipolar

@@ -39,9 +39,6 @@ double achieved_confidence(std::int64_t k, std::int64_t n, int m, std::int64_t s
   return -std::expm1(static_cast<double>(samples) * std::log1p(-p_good));
 }
 
-namespace {
-
-// log P(X >= k) for X ~ Binomial(n, p), by a log-sum-exp of the terms j = k..n.
 double log_binomial_tail(std::int64_t k, std::int64_t n, double p) {
   if (k <= 0) return 0.0;
   if (k > n) return -std::numeric_limits<double>::infinity();
@@ -62,8 +59,6 @@ double log_binomial_tail(std::int64_t k, std::int64_t n, double p) {
   for (double value : logs) sum += std::exp(value - top);
   return top + std::log(sum);
 }
-
-}  // namespace
 
 double log10_nfa(std::int64_t count, std::int64_t n, int m, double p0, std::int64_t num_models) {
   if (p0 >= 1.0) return std::numeric_limits<double>::infinity();

@@ -73,6 +73,10 @@ std::int64_t binomial_lower_quantile(std::int64_t n, double w, double alpha);
 // The probability that `samples` minimal samples held an all-inlier one (achieved_confidence).
 double achieved_confidence(std::int64_t k, std::int64_t n, int m, std::int64_t samples);
 
+// log P(X >= k) for X ~ Binomial(n, p), by a log-sum-exp of the terms j = k..n
+// (robust/_ransac.py's _log_binomial_tail).
+double log_binomial_tail(std::int64_t k, std::int64_t n, double p);
+
 // log10 of the a-contrario number of false alarms of `count` inliers of n, m per sample,
 // chance probability p0, `num_models` tested (robust/_ransac.py's _log10_nfa).
 double log10_nfa(std::int64_t count, std::int64_t n, int m, double p0, std::int64_t num_models);

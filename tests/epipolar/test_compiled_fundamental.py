@@ -1,7 +1,8 @@
 """The compiled find_fundamental_matrix (camgeo._core.epipolar) against the generic path.
 
-For NumPy float64 pixels the search, the best start and the final 8-point fit run in one
-compiled call (cpp/epipolar/find_fundamental.h); inside ``_compiled.references()`` the same
+For NumPy float64 pixels all of it after the argument checks (the search, the best start, the
+final 8-point fit, the distinct pairs, the GRIC planar test) runs in one compiled call
+(cpp/epipolar/find_fundamental.h, model_selection.h); inside ``_compiled.references()`` the same
 call takes the Python loop of camgeo.robust.ransac on the NumPy references. The two draw
 different samples, so they are held to each other where the problem decides the answer: where
 two generic runs of different seeds agree (success, reason), the compiled run must agree
@@ -20,6 +21,7 @@ import numpy as np
 import pytest
 
 from camgeo import _compiled
+from camgeo.epipolar import _model_selection as selection
 from camgeo.epipolar import find_fundamental_matrix, sampson_distance
 from camgeo.testing import make_two_view_problem
 
@@ -199,3 +201,131 @@ def test_bad_pixels_raise_as_the_generic_path(pixels):
     fast = raised()
     with _compiled.references():
         assert raised() == fast
+
+
+# The planar / pure-rotation test and the distinct pairs run in the compiled call too
+# (cpp/epipolar/model_selection.h): its kernels against _model_selection, then whole scenes.
+
+
+def test_homography_sampson_errors_match_the_reference():
+    rng = np.random.default_rng(11)
+    kernels = _compiled.fast.epipolar
+    for _ in range(30):
+        h = np.eye(3) + 0.1 * rng.standard_normal((3, 3))
+        h[2, :2] *= 1e-3
+        p1 = rng.uniform(0, 640, (50, 2))
+        p2 = p1 + rng.normal(0, 3.0, (50, 2))
+        out = np.empty(50)
+        kernels.homography_sampson_errors(h, p1, p2, out)
+        np.testing.assert_allclose(out, selection.homography_sampson_sq(h, p1, p2), rtol=1e-9)
+    h = np.array([[1.0, 0, 0], [0, 1.0, 0], [1.0, 0, -5.0]])  # x1 = 5 maps to infinity
+    p1 = np.array([[5.0, 1.0], [6.0, 2.0]])
+    out = np.empty(2)
+    kernels.homography_sampson_errors(h, p1, p1.copy(), out)
+    np.testing.assert_allclose(out, selection.homography_sampson_sq(h, p1, p1))
+    assert out[0] == np.inf
+
+
+@pytest.mark.parametrize("count", [0, 1, 2, 7, 40, 41])
+def test_noise_sigma_sq_matches_the_reference(count):
+    rng = np.random.default_rng(count)
+    bound_sq = 9.0
+    cases = [
+        rng.chisquare(1, count) * 0.3,  # chi-square noise, truncated below
+        rng.uniform(0, bound_sq, count),  # uniform: the noise is at the bound's scale
+        np.zeros(count),
+    ]
+    for errors in cases:
+        errors = errors[errors < bound_sq]
+        expected = selection.noise_sigma_sq(errors, bound_sq)
+        got = _compiled.fast.epipolar.noise_sigma_sq(np.ascontiguousarray(errors), bound_sq)
+        assert got == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_gric_vote_matches_select_model(seed):
+    """Random residuals of F and H around every branch of select_model."""
+    rng = np.random.default_rng(seed)
+    n, threshold = int(rng.integers(20, 300)), float(rng.choice([0.5, 1.0, 3.0]))
+    sigma_sq = float(rng.uniform(0.05, 2.0)) * threshold**2
+    errors_f = rng.chisquare(1, n) * sigma_sq
+    errors_h = rng.chisquare(1, n) * sigma_sq * float(rng.choice([0.5, 1.0, 2.0, 10.0]))
+    off = rng.random(n) < float(rng.choice([0.0, 0.02, 0.1, 0.4]))  # off the plane
+    errors_h[off] = rng.uniform(4.0, 400.0, off.sum()) * threshold**2
+    far = rng.random(n) < 0.3  # outliers of both
+    errors_f[far] = rng.uniform(0.0, 100.0, far.sum()) * threshold**2
+    errors_h[far] = np.where(rng.random(far.sum()) < 0.1, np.inf, errors_f[far] * 3.0)
+    bound_sq = (selection.SUPPORT * threshold) ** 2
+    close = (errors_f < bound_sq) | (errors_h < bound_sq)
+    p0, num_tests = float(rng.choice([1e-3, 1e-2, 0.1])), int(rng.integers(1, 5000))
+    winner, grics = selection.select_model(
+        errors_f, (3, 7), {"planar": (errors_h, 2, 8)}, close, threshold, sigma_sq, p0, num_tests
+    )
+    planar, gric_h, gric_f = _compiled.fast.epipolar.select_planar(
+        errors_f, errors_h, close, threshold, sigma_sq, p0, num_tests
+    )
+    assert planar == (winner == "planar")
+    if planar:
+        assert gric_h == pytest.approx(grics["planar"], rel=1e-9)
+        assert gric_f == pytest.approx(grics[""], rel=1e-9)
+
+
+def _generic_outcomes(p1, p2, threshold, seed):
+    """The outcomes of two generic runs of different seeds."""
+    return [
+        _outcome(_generic(p1, p2, threshold_px=threshold, rng=rng)) for rng in (seed, seed + 7919)
+    ]
+
+
+_SCENES = [
+    (degeneracy, noise, seed)
+    for degeneracy, noises in (
+        ("planar", (0.0, 0.3, 1.0)),
+        ("pure_rotation", (0.2, 0.35, 0.5, 1.0, 2.0)),
+        ("duplicates", (0.3, 1.0)),
+    )
+    for noise in noises
+    for seed in range(3)
+]
+
+
+@pytest.mark.parametrize(("degeneracy", "noise", "seed"), _SCENES)
+def test_degenerate_scenes_match_the_generic_path(degeneracy, noise, seed):
+    problem = make_two_view_problem(
+        100 + seed, num_points=120, outlier_ratio=0.2, noise_px=noise, degeneracy=degeneracy
+    )
+    threshold = max(1.0, 2.5 * noise)
+    p1, p2 = problem.pixels1, problem.pixels2
+    fast = _outcome(find_fundamental_matrix(p1, p2, threshold_px=threshold, rng=seed))
+    slow, other = _generic_outcomes(p1, p2, threshold, seed)
+    if fast in (slow, other):
+        return
+    # Else an outcome of the generic path on other samples: on repeated pairs with outliers
+    # a search may settle on a consensus whose 8-point fit is degenerate (both paths, a few
+    # seeds in 30); never an outcome that the generic path does not give.
+    seeds = range(seed + 1, seed + 41)
+    outcomes = (_outcome(_generic(p1, p2, threshold_px=threshold, rng=s)) for s in seeds)
+    assert fast in outcomes, (fast, slow, other)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_noise_only_fails_on_both_paths(seed):
+    rng = np.random.default_rng(seed)
+    num_points = int(rng.choice([8, 12, 30, 100, 300]))
+    p1, p2 = rng.uniform([0, 0], [640, 480], (2, num_points, 2))
+    fast = find_fundamental_matrix(p1, p2, rng=seed)
+    slow = _generic(p1, p2, rng=seed)
+    assert not fast.success and not slow.success
+    assert fast.degeneracy == slow.degeneracy
+
+
+def test_planar_scenes_are_flagged_on_both_paths():
+    """Not vacuous: the planar and pure-rotation scenes above are caught by the compiled call."""
+    flagged = 0
+    for seed in range(6):
+        degeneracy = ("planar", "pure_rotation")[seed % 2]
+        problem = make_two_view_problem(seed, num_points=100, noise_px=0.5, degeneracy=degeneracy)
+        fast = find_fundamental_matrix(problem.pixels1, problem.pixels2, threshold_px=1.25, rng=0)
+        flagged += fast.degeneracy == "planar or pure rotation"
+        assert not fast.success
+    assert flagged >= 5

@@ -310,6 +310,8 @@ def find_fundamental_matrix(
     (:func:`~camgeo.epipolar.solvers.fundamental_8pt`) on the pairs within a
     threshold shrinking from 2 thresholds to 1, rank 2 enforced; the final
     fit: the 8-point on the inliers; MSAC scoring on the Sampson distance.
+    NumPy float64 pixels run, after the argument checks, in one compiled call
+    (``cpp/epipolar/find_fundamental.h``), with the same rules.
 
     Examples
     --------
@@ -330,10 +332,10 @@ def find_fundamental_matrix(
     fail_mask = np.zeros(n, dtype=bool)
     if _identical(p1, p2):
         return FundamentalResult(None, fail_mask, False, "identical points in both views")
-    found = _compiled_fundamental(p1, p2, threshold_px, options, rng)
-    if found is None:
-        found = _fundamental_search(p1, p2, threshold_px, options, rng)
-    result, p0, fit = found
+    compiled = _compiled_fundamental(p1, p2, threshold_px, options, rng)
+    if compiled is not None:
+        return compiled
+    result, p0, fit = _fundamental_search(p1, p2, threshold_px, options, rng)
     honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
     if not result.success:
         return FundamentalResult(None, fail_mask, False, result.reason, **honesty)
@@ -346,17 +348,23 @@ def find_fundamental_matrix(
     if valid:
         planar = _fundamental_is_planar(p1, p2, errors, threshold_px, rng, p0, result.num_models)
     if planar is not None or not valid:
-        detail = "the inliers are degenerate for the 8-point fit" if planar is None else planar
-        return FundamentalResult(
-            None,
-            fail_mask,
-            False,
-            f"a planar scene or a pure rotation: {detail}, so the fundamental matrix (and its "
-            "epipole) is not determined",
-            degeneracy="planar or pure rotation",
-            **honesty,
-        )
+        return _planar_fundamental(planar, n, honesty)
     return FundamentalResult(fundamental, mask, True, **honesty)
+
+
+def _planar_fundamental(detail, n, honesty) -> FundamentalResult:
+    """The failure of a planar scene or a pure rotation; ``detail`` None: the 8-point fit of
+    the inliers is degenerate, else why a homography explains them."""
+    detail = "the inliers are degenerate for the 8-point fit" if detail is None else detail
+    return FundamentalResult(
+        None,
+        np.zeros(n, dtype=bool),
+        False,
+        f"a planar scene or a pure rotation: {detail}, so the fundamental matrix (and its "
+        "epipole) is not determined",
+        degeneracy="planar or pure rotation",
+        **honesty,
+    )
 
 
 def _fundamental_search(p1, p2, threshold_px, options, rng):
@@ -383,12 +391,18 @@ def _fundamental_search(p1, p2, threshold_px, options, rng):
     return result, p0, (fundamental, mask, valid, errors)
 
 
-def _compiled_fundamental(p1, p2, threshold_px, options, rng):
-    """:func:`_fundamental_search` in one compiled call (cpp/epipolar/find_fundamental.h),
-    or None for the generic path (inside ``_compiled.references()``, non-finite pixels,
-    an iteration count the generic path refuses).
+# The failure codes of camgeo._core.epipolar.find_fundamental_matrix (find_fundamental.h).
+_F_RANSAC, _F_FEW_DISTINCT, _F_CHANCE_DISTINCT, _F_DEGENERATE, _F_PLANAR = 1, 2, 3, 4, 5
 
-    The same steps on the same kernels; its search draws from a seed taken from ``rng``.
+
+def _compiled_fundamental(p1, p2, threshold_px, options, rng):
+    """find_fundamental_matrix after its checks in one compiled call
+    (cpp/epipolar/find_fundamental.h: the search, final fit, distinct pairs and planar
+    test), or None for the generic path (inside ``_compiled.references()``, non-finite
+    pixels, an iteration count the generic path refuses).
+
+    The same steps and rules on the same kernels; its searches draw from a seed taken from
+    ``rng``; the reasons and the RansacResult are written here.
     tests/epipolar/test_compiled_fundamental.py holds the two paths to the same results.
     """
     kernels = _compiled.fast_path("epipolar")
@@ -404,23 +418,23 @@ def _compiled_fundamental(p1, p2, threshold_px, options, rng):
     seed = int(rng.integers(0, 2**63))
     ransac_model, fundamental = np.empty((3, 3)), np.empty((3, 3))
     ransac_mask, mask = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-    errors = np.empty(n)
-    found, *counts, valid = kernels.find_fundamental_matrix(
-        np.ascontiguousarray(p1),
-        np.ascontiguousarray(p2),
-        threshold_px,
-        options["confidence"],
-        int(max_iterations),
-        float(_FUNDAMENTAL_LO["lo_threshold_factor"]),
-        int(_FUNDAMENTAL_LO["lo_inner_samples"]),
-        p0,
-        _FIRST_BATCH,
-        seed,
-        ransac_model,
-        ransac_mask,
-        fundamental,
-        mask,
-        errors,
+    failure, distinct, total, distinct_nfa, close, gric_h, gric_f, sigma_sq, found, *counts = (
+        kernels.find_fundamental_matrix(
+            np.ascontiguousarray(p1),
+            np.ascontiguousarray(p2),
+            threshold_px,
+            options["confidence"],
+            int(max_iterations),
+            float(_FUNDAMENTAL_LO["lo_threshold_factor"]),
+            int(_FUNDAMENTAL_LO["lo_inner_samples"]),
+            p0,
+            _FIRST_BATCH,
+            seed,
+            ransac_model,
+            ransac_mask,
+            fundamental,
+            mask,
+        )
     )
     m = FundamentalEstimator.sample_size
     outcome = SearchOutcome(ransac_model if found else None, ransac_mask, *counts, p0, m)
@@ -432,7 +446,22 @@ def _compiled_fundamental(p1, p2, threshold_px, options, rng):
         max_log10_nfa=options["max_log10_nfa"],
         require_confidence=True,
     )
-    return result, p0, (fundamental, mask, bool(valid), errors)
+    honesty = dict(ransac=result, log10_nfa=result.log10_nfa, confidence=result.confidence)
+    fail_mask = np.zeros(n, dtype=bool)
+    if failure == _F_RANSAC or not result.success:
+        reason = result.reason or "the robust search found no significant fundamental matrix"
+        return FundamentalResult(None, fail_mask, False, reason, **honesty)
+    if failure in (_F_FEW_DISTINCT, _F_CHANCE_DISTINCT):
+        radius = _DISTINCT_RADIUS * threshold_px
+        args = () if failure == _F_FEW_DISTINCT else (total, distinct_nfa)
+        inliers = int(np.count_nonzero(mask))
+        reason = _distinct_reason(inliers, distinct, m + 1, radius, *args)
+        return FundamentalResult(None, fail_mask, False, reason, **honesty)
+    if failure == _F_DEGENERATE:
+        return _planar_fundamental(None, n, honesty)
+    if failure == _F_PLANAR:
+        return _planar_fundamental(_planar_detail(close, gric_h, gric_f, sigma_sq), n, honesty)
+    return FundamentalResult(fundamental, mask, True, **honesty)
 
 
 def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng, p0, num_tests):
@@ -453,9 +482,13 @@ def _fundamental_is_planar(p1, p2, errors_f, threshold_px, rng, p0, num_tests):
     )
     if winner == "":
         return None
-    gric_h, gric_f = grics["planar"], grics[""]
+    return _planar_detail(len(near), grics["planar"], grics[""], sigma_sq)
+
+
+def _planar_detail(close, gric_h, gric_f, sigma_sq) -> str:
+    """Why a homography explains the ``close`` pairs near F or near it (the GRIC vote)."""
     return (
-        f"a homography explains the {len(near)} pairs near F or near it as well as F does "
+        f"a homography explains the {close} pairs near F or near it as well as F does "
         f"(GRIC {gric_h:.1f} <= {gric_f:.1f}, noise {np.sqrt(sigma_sq):.2g} px)"
     )
 

@@ -224,21 +224,10 @@ def find_camera_pose(
     points, pixels = _correspondences(points_world, pixels, model, method, check_finite)
     if method == "ippe_square":
         square_length = _square_length(square_length, len(points))
-    compiled = _compiled_find(
-        points,
-        pixels,
-        model,
-        image_size,
-        method,
-        threshold_px,
-        confidence,
-        max_iterations,
-        refine,
-        loss,
-        square_length,
-        rng,
-        check_finite,
+    options = _Options(
+        method, threshold_px, confidence, max_iterations, refine, loss, square_length, rng
     )
+    compiled = _compiled_find(points, pixels, model, image_size, options, check_finite)
     if compiled is not None:
         return compiled
     problem = _problem(points, pixels, model, threshold_px, method, check_finite)
@@ -580,20 +569,22 @@ _METHOD_CODES = {name: k for k, name in enumerate(METHODS)}
 _METHOD_NAMES = tuple(METHODS)
 
 
+@dataclass(frozen=True)
+class _Options:
+    """The checked options of one find_camera_pose call, as the compiled path takes them."""
+
+    method: str
+    threshold_px: float
+    confidence: float
+    max_iterations: Any
+    refine: bool
+    loss: Any
+    square_length: float | None
+    rng: Any
+
+
 def _compiled_find(
-    points,
-    pixels,
-    model,
-    image_size,
-    method,
-    threshold_px,
-    confidence,
-    max_iterations,
-    refine,
-    loss,
-    square_length,
-    rng,
-    check_finite,
+    points, pixels, model, image_size, options, check_finite
 ) -> CameraPoseResult | None:
     """find_camera_pose in one compiled call (pose/find_pose.h), or None for the generic path.
 
@@ -601,19 +592,19 @@ def _compiled_find(
     options the generic path accepts; the same steps and rules, on the same problem
     (tests/pose/test_compiled_pose.py holds the two paths to the same results).
     """
-    kernels = fast.pose
+    kernels, loss, max_iterations = fast.pose, options.loss, options.max_iterations
     if kernels is None or not isinstance(loss, str) or loss not in LOSS_CODES:
         return None
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, int | np.integer):
         return None
-    if max_iterations < 1 or method not in _METHOD_CODES:
+    if max_iterations < 1 or options.method not in _METHOD_CODES:
         return None
     spec = lens_spec(model)
     if spec is None:
         return None
     if not check_finite and not (np.isfinite(points).all() and np.isfinite(pixels).all()):
         return None  # the generic path reports it
-    seed = compiled_seed(rng)
+    seed = compiled_seed(options.rng)
     rays, valid = model.unproject(pixels, check_finite=False)
     rays, valid = np.asarray(rays, dtype=np.float64), np.asarray(valid, dtype=bool)
     if not valid.all():
@@ -626,46 +617,24 @@ def _compiled_find(
         np.ascontiguousarray(pixels),
         np.ascontiguousarray(rays),
         np.ascontiguousarray(valid),
-        _METHOD_CODES[method],
-        threshold_px,
-        confidence,
+        _METHOD_CODES[options.method],
+        options.threshold_px,
+        options.confidence,
         int(max_iterations),
-        bool(refine),
+        bool(options.refine),
         LOSS_CODES[loss],
-        0.0 if square_length is None else float(square_length),
+        0.0 if options.square_length is None else float(options.square_length),
         seed,
         ransac_mask,
         inlier_mask,
     )
-    return _compiled_result(
-        out,
-        n,
-        pixels,
-        model,
-        image_size,
-        method,
-        threshold_px,
-        confidence,
-        max_iterations,
-        ransac_mask,
-        inlier_mask,
-    )
+    return _compiled_result(out, pixels, model, image_size, options, ransac_mask, inlier_mask)
 
 
-def _compiled_result(
-    out,
-    n,
-    pixels,
-    model,
-    image_size,
-    method,
-    threshold_px,
-    confidence,
-    max_iterations,
-    ransac_mask,
-    inlier_mask,
-) -> CameraPoseResult:
+def _compiled_result(out, pixels, model, image_size, options, ransac_mask, inlier_mask):
     """The CameraPoseResult of the compiled pipeline's report (its codes made reasons)."""
+    n, method, threshold_px = len(pixels), options.method, options.threshold_px
+    confidence, max_iterations = options.confidence, options.max_iterations
     failure, count, status, used_code, _planar, ransac_report, rotations, translations = out[:8]
     errors, covariances, rms, direct_nfa = out[8:]
     used = _METHOD_NAMES[used_code]

@@ -38,10 +38,15 @@ def load_tless():
     return K, Pose(rt[:, :3], rt[:, 3], project=True), pixels, points
 
 
-def _camgeo(K, pixels, points, threshold, seed):
-    camera = create_camera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
-    result = find_camera_pose(points, pixels, camera, threshold_px=threshold, rng=seed)
-    return result.cam_from_world if result.success else None
+def _camgeo(loss):
+    def run(K, pixels, points, threshold, seed):
+        camera = create_camera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
+        result = find_camera_pose(
+            points, pixels, camera, threshold_px=threshold, loss=loss, rng=seed
+        )
+        return result.cam_from_world if result.success else None
+
+    return run
 
 
 def _opencv(kind):
@@ -131,10 +136,23 @@ def bench_tless_sweep(quick: bool) -> list[Row]:
         "cv2.solvePnPRansac ITERATIVE": _opencv("iterative"),
         "poselib.estimate_absolute_pose": _poselib,
     }
-    mine = _side(_camgeo, data, thresholds, seeds, quick)
+    ours = {
+        "PnP find_camera_pose, T-LESS": _side(_camgeo("linear"), data, thresholds, seeds, quick),
+        "PnP find_camera_pose loss='sigma_consensus', T-LESS": _side(
+            _camgeo("sigma_consensus"), data, thresholds, seeds, quick
+        ),
+    }
     rows = []
     for name, run in references.items():
         theirs = _side(run, data, thresholds, seeds, quick)
+        rows += _rows(ours, name, theirs, thresholds)
+    return rows
+
+
+def _rows(ours, name, theirs, thresholds) -> list[Row]:
+    """Each camgeo variant against one reference: a row per threshold and one over all."""
+    rows = []
+    for operation, mine in ours.items():
         groups = [(f"{t:g} px", [t]) for t in thresholds]
         if len(thresholds) > 1:
             groups.append((f"{', '.join(f'{t:g}' for t in thresholds)} px", list(thresholds)))
@@ -147,7 +165,7 @@ def bench_tless_sweep(quick: bool) -> list[Row]:
             )
             rows.append(
                 Row(
-                    "PnP find_camera_pose, T-LESS",
+                    operation,
                     size,
                     float(np.median(c[:, 0])),
                     name,

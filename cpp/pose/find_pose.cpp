@@ -255,8 +255,7 @@ FindPoseReport find_pose(const Lens& lens, const double* points, const double* p
   RefineOptions refine_options;
   refine_options.loss = options.loss;
   refine_options.loss_scale = options.threshold / 2.0;
-  if (report.ran_ransac && options.loss == LossKind::kLinear) {  // estimate.ROBUST_LOSS
-    refine_options.loss = LossKind::kSigmaConsensus;
+  if (options.loss == LossKind::kSigmaConsensus) {  // its scale is the threshold itself
     refine_options.loss_scale = options.threshold;
   }
   std::vector<double> residuals(2 * static_cast<std::size_t>(n));

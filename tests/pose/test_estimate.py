@@ -307,7 +307,9 @@ def _tless_errors(threshold, seeds):
     camera = create_camera(fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
     rotations, adds = [], []
     for seed in seeds:
-        result = find_camera_pose(points, pixels, camera, threshold_px=threshold, rng=seed)
+        result = find_camera_pose(
+            points, pixels, camera, threshold_px=threshold, loss="sigma_consensus", rng=seed
+        )
         assert result.success and result.method == "p3p_ransac"
         pose = result.cam_from_world
         rotations.append(float(np.degrees(pose.rotation_angle_to(truth))))
@@ -320,11 +322,11 @@ def _tless_errors(threshold, seeds):
 @pytest.mark.data("tless-pnp-scene")
 @pytest.mark.parametrize("threshold", [2.0, 5.0])
 def test_find_camera_pose_tless_sigma_consensus_accuracy(threshold):
-    """The real T-LESS problem (heavy-tailed noise): within 2.8 degrees and 8 mm ADD.
+    """The real T-LESS problem (heavy-tailed noise), loss="sigma_consensus": 2.8 deg, 8 mm.
 
-    Least squares over the inliers landed 3.2 degrees / 8.1 mm off at 2 px and
-    4.5 degrees / 9.2 mm at 5 px (the wide errors within the threshold pull it);
-    the sigma-consensus refinement lands 2.3 / 6.9 and 2.5 / 7.6.
+    Least squares over the inliers (the default) lands 3.2 degrees / 8.1 mm off at 2 px
+    and 4.5 degrees / 9.2 mm at 5 px (the wide errors within the threshold pull it); the
+    sigma-consensus refinement lands 2.3 / 6.9 and 2.5 / 7.6.
     """
     rotation, add = _tless_errors(threshold, range(5))
     assert rotation <= 2.8 and add <= 8.0
@@ -344,14 +346,16 @@ def _heavy_tailed(seed, *, wide_ratio=0.4, outlier_ratio=0.2):
 
 @pytest.mark.parametrize("threshold", [3.0, 8.0])
 def test_find_camera_pose_heavy_tailed_noise_beats_least_squares(threshold):
-    """Mixed 0.5 / 3 px noise and 20 % outliers: closer to the truth than least squares.
+    """Mixed 0.5 / 3 px noise and 20 % outliers: loss="sigma_consensus" beats least squares.
 
-    Least squares on the same inliers from the same start is the refinement it replaces.
+    Least squares on the same inliers from the same start is the default refinement.
     """
     ours, least_squares = [], []
     for seed in range(12):
         truth, points, pixels, camera = _heavy_tailed(seed)
-        result = find_camera_pose(points, pixels, camera, threshold_px=threshold, rng=seed)
+        result = find_camera_pose(
+            points, pixels, camera, threshold_px=threshold, loss="sigma_consensus", rng=seed
+        )
         assert result.success and result.method == "p3p_ransac"
         refit = refine_camera_pose(
             points, pixels, camera, result.cam_from_world, mask=result.ransac.inlier_mask
@@ -362,8 +366,8 @@ def test_find_camera_pose_heavy_tailed_noise_beats_least_squares(threshold):
     assert np.median(ours) < 0.15
 
 
-def test_find_camera_pose_sigma_consensus_only_after_ransac():
-    """A direct fit (no outliers) keeps plain least squares; a named loss is kept after RANSAC."""
+def test_find_camera_pose_refines_with_the_loss_asked_for():
+    """The default is least squares, direct fit or RANSAC; a named loss is kept after RANSAC."""
     scene, points, pixels, camera = _inputs(4, num_points=60, noise_px=0.5)
     direct = find_camera_pose(points, pixels, camera, threshold_px=4.0)
     refit = refine_camera_pose(points, pixels, camera, direct.cam_from_world)

@@ -179,7 +179,8 @@ def find_camera_pose(
         covariance needs it.
     loss : str
         The refinement's loss (``"linear"``, ``"huber"``, ``"cauchy"``, ...),
-        with the scale ``threshold_px / 2``.
+        with the scale ``threshold_px / 2``; ``"sigma_consensus"`` (MAGSAC++,
+        scale ``threshold_px``) for heavy-tailed noise (docs/solvers.md).
     square_length : float, optional
         The side of the square marker, for ``method="ippe_square"``.
     rng : numpy.random.Generator, int or None
@@ -239,9 +240,7 @@ def find_camera_pose(
     if not start.success:
         return _failure(problem.n, start.reason, used, ransac_result)
     seeds = _seeds(problem, start, inliers, used)
-    poses, errors, covariances = _refined(
-        problem, seeds, inliers, refine, loss, robust=ransac_result is not None
-    )
+    poses, errors, covariances = _refined(problem, seeds, inliers, refine, loss)
     return _report(problem, image_size, poses, errors, covariances, used, ransac_result)
 
 
@@ -432,16 +431,15 @@ def _seeds(problem, start, inliers, used) -> list[Pose]:
     return seeds
 
 
-def _refined(problem, seeds, inliers, refine, loss, robust=False):
+def _refined(problem, seeds, inliers, refine, loss):
     """The refinement: each seed's pose, RMS error over the inliers (px) and covariance.
 
-    ``robust`` (a RANSAC result refined with the default ``loss="linear"``): the loss is
-    ``ROBUST_LOSS`` with the threshold as its scale instead.
+    The loss's scale is ``threshold_px / 2``, or ``threshold_px`` for ``"sigma_consensus"``
+    (whose scale is the threshold: the 0.99 quantile of an inlier's residual at the
+    largest noise).
     """
     points, pixels, model = problem.points, problem.pixels, problem.model
-    scale = problem.threshold_px / 2.0
-    if robust and loss == "linear":
-        loss, scale = ROBUST_LOSS, problem.threshold_px
+    scale = problem.threshold_px if loss == "sigma_consensus" else problem.threshold_px / 2.0
     poses, errors, covariances = [], [], []
     for k, seed in enumerate(seeds):
         if refine:
@@ -521,12 +519,6 @@ def _report(problem, image_size, poses, errors, covariances, used, ransac_result
         conf,
     )
 
-
-# The refinement's loss after RANSAC, where the default loss="linear" was asked for: MAGSAC++'s
-# sigma-consensus (optim.SigmaConsensusLoss), with the threshold as the 0.99 quantile of an
-# inlier's residual at the largest noise; on heavy-tailed noise least squares over the
-# inliers is pulled by the wide errors within the threshold (docs/solvers.md).
-ROBUST_LOSS = "sigma_consensus"
 
 # World points closer than this (relative to the size of the point set) are one point repeated:
 # copies observed at the same or at different pixels are repeated measurements of one point and

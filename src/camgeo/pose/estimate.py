@@ -336,6 +336,39 @@ def _failure(n, reason, method, ransac_result=None, log10_nfa=float("nan"), conf
     )
 
 
+def _accepted(result: CameraPoseResult) -> CameraPoseResult:
+    """``result`` (a pose, its inliers, their NFA), or a failure when chance explains them."""
+    if result.log10_nfa <= ESTIMATOR_MAX_LOG10_NFA:
+        return result
+    n, count = result.inlier_mask.size, result.num_inliers
+    reason = (
+        f"the {count} inliers of {n} are what chance gives "
+        f"(log10 NFA = {result.log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
+    )
+    nfa, conf = result.log10_nfa, result.confidence
+    return _failure(n, reason, result.method, result.ransac, nfa, conf)
+
+
+_BEHIND = "every point lies behind the camera under the best pose"
+
+
+def _few_distinct_reason(count: int, n: int) -> str:
+    """Too few distinct world points among the ``n`` correspondences."""
+    return (
+        f"only {count} distinct world points among {n} correspondences (the others "
+        "repeat them): "
+        f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses"
+    )
+
+
+def _few_distinct_inliers_reason(count: int, threshold_px: float) -> str:
+    """Too few distinct world points among the inliers of the best pose."""
+    return (
+        f"{count} distinct world points lie within threshold_px={threshold_px:g} "
+        f"of the best pose; at least {_MIN_DISTINCT} are needed"
+    )
+
+
 def _problem(points, pixels, model, threshold_px, method, check_finite) -> _Problem | str:
     """The rays and the shape of the points, or the reason (str) the data admit no pose."""
     n = len(points)
@@ -361,11 +394,7 @@ def _problem(points, pixels, model, threshold_px, method, check_finite) -> _Prob
     groups = _distinct_groups(points)
     num_distinct = int(groups.max()) + 1
     if num_distinct < _MIN_DISTINCT:
-        return (
-            f"only {num_distinct} distinct world points among {n} correspondences (the others "
-            "repeat them): "
-            f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses"
-        )
+        return _few_distinct_reason(num_distinct, n)
     return _Problem(points, pixels, model, threshold_px, rays, valid, shape == "planar", groups)
 
 
@@ -475,8 +504,7 @@ def _report(problem, image_size, poses, errors, covariances, used, ransac_result
     pixel_errors = _pixel_errors(model, cam_from_world, problem.points, pixels)
     inlier_mask = pixel_errors < threshold_px
     if not np.isfinite(pixel_errors).any():
-        reason = "every point lies behind the camera under the best pose"
-        return _failure(n, reason, used, ransac_result)
+        return _failure(n, _BEHIND, used, ransac_result)
     if ransac_result is not None:
         log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
     else:
@@ -488,35 +516,28 @@ def _report(problem, image_size, poses, errors, covariances, used, ransac_result
         conf = 1.0
     distinct_inliers = len(np.unique(problem.groups[inlier_mask]))
     if distinct_inliers < _MIN_DISTINCT:
-        reason = (
-            f"{distinct_inliers} distinct world points lie within threshold_px={threshold_px:g} "
-            f"of the best pose; at least {_MIN_DISTINCT} are needed"
-        )
-        return _failure(n, reason, used, ransac_result, log10_nfa, conf)
-    if not log10_nfa <= ESTIMATOR_MAX_LOG10_NFA:
-        reason = (
-            f"the {int(np.count_nonzero(inlier_mask))} inliers of {n} are what chance gives "
-            f"(log10 NFA = {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
-        )
+        reason = _few_distinct_inliers_reason(distinct_inliers, threshold_px)
         return _failure(n, reason, used, ransac_result, log10_nfa, conf)
     candidates, candidate_errors = (), ()
     if len(poses) == 2:
         candidates = tuple(poses[i] for i in order)
         candidate_errors = tuple(errors[i] for i in order)
-    return CameraPoseResult(
-        cam_from_world,
-        Camera(model, cam_from_world, image_size),
-        inlier_mask,
-        _rms(pixel_errors[inlier_mask]),
-        covariances[best],
-        used,
-        True,
-        "",
-        candidates,
-        candidate_errors,
-        ransac_result,
-        log10_nfa,
-        conf,
+    return _accepted(
+        CameraPoseResult(
+            cam_from_world,
+            Camera._trusted(model, cam_from_world, image_size),
+            inlier_mask,
+            _rms(pixel_errors[inlier_mask]),
+            covariances[best],
+            used,
+            True,
+            "",
+            candidates,
+            candidate_errors,
+            ransac_result,
+            log10_nfa,
+            conf,
+        )
     )
 
 
@@ -657,32 +678,28 @@ def _compiled_result(out, pixels, model, image_size, options, ransac_mask, inlie
         log10_nfa, conf = ransac_result.log10_nfa, ransac_result.confidence
     else:
         log10_nfa, conf = direct_nfa, 1.0
-    if not log10_nfa <= ESTIMATOR_MAX_LOG10_NFA:
-        reason = (
-            f"the {int(np.count_nonzero(inlier_mask))} inliers of {n} are what chance gives "
-            f"(log10 NFA = {log10_nfa:.3g} > {ESTIMATOR_MAX_LOG10_NFA:g})"
-        )
-        return _failure(n, reason, used, ransac_result, log10_nfa, conf)
     poses = [
         Pose._trusted(r, t, ("cam", "world")) for r, t in zip(rotations, translations, strict=True)
     ]
     candidates, candidate_errors = (), ()
     if len(poses) == 2:
         candidates, candidate_errors = tuple(poses), (float(errors[0]), float(errors[1]))
-    return CameraPoseResult(
-        poses[0],
-        Camera._trusted(model, poses[0], image_size),
-        inlier_mask,
-        rms,
-        covariances[0],
-        used,
-        True,
-        "",
-        candidates,
-        candidate_errors,
-        ransac_result,
-        log10_nfa,
-        conf,
+    return _accepted(
+        CameraPoseResult(
+            poses[0],
+            Camera._trusted(model, poses[0], image_size),
+            inlier_mask,
+            rms,
+            covariances[0],
+            used,
+            True,
+            "",
+            candidates,
+            candidate_errors,
+            ransac_result,
+            log10_nfa,
+            conf,
+        )
     )
 
 
@@ -694,11 +711,7 @@ def _compiled_reason(failure, count, status, n, method, threshold_px, ransac_res
         shape = "coincident" if failure == 2 else "collinear"
         return f"the world points are {shape}: the pose is not determined", True
     if failure == 4:
-        return (
-            f"only {count} distinct world points among {n} correspondences (the others "
-            "repeat them): "
-            f"at least {_MIN_DISTINCT} are needed, as three points admit up to four exact poses"
-        ), True
+        return _few_distinct_reason(count, n), True
     if failure == 5:
         if method == "sqpnp":
             return SQPNP_REASONS[status], False
@@ -707,8 +720,5 @@ def _compiled_reason(failure, count, status, n, method, threshold_px, ransac_res
         reason = ransac_result.reason or "the robust search found no significant pose"
         return reason, False
     if failure == 7:
-        return "every point lies behind the camera under the best pose", False
-    return (
-        f"{count} distinct world points lie within threshold_px={threshold_px:g} "
-        f"of the best pose; at least {_MIN_DISTINCT} are needed"
-    ), False
+        return _BEHIND, False
+    return _few_distinct_inliers_reason(count, threshold_px), False
